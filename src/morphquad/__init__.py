@@ -1,4 +1,8 @@
-"""morphquad: simulation, disturbance observers and ADRC for morphing quadrotors."""
+"""morphquad: simulation, disturbance observers and ADRC for morphing quadrotors.
+
+Importing morphquad enables JAX float64 (``jax_enable_x64``): the reference accuracy of the
+library is float64; float32 is available by passing float32 arrays (see docs/decisions.md).
+"""
 
 from __future__ import annotations
 
@@ -6,4 +10,56 @@ import jax
 
 jax.config.update("jax_enable_x64", True)
 
+from .airframe import (  # noqa: E402
+    Airframe,
+    MassProperties,
+    airframe_from_dict,
+    inertia_rate,
+    internal_angular_momentum,
+    list_airframes,
+    load_airframe,
+    mass_properties,
+    rotor_positions,
+)
+from .allocation import (  # noqa: E402
+    AllocationResult,
+    allocate,
+    effectiveness_matrix,
+    hover_speeds,
+)
+from .errors import (  # noqa: E402
+    AllocationError,
+    ConfigError,
+    ExitStatus,
+    MorphquadError,
+    ObserverDesignError,
+)
+from .plant import PlantInput, PlantOptions, PlantState, dynamics, rk4_step  # noqa: E402
+
 __version__ = "0.1.0"
+
+__all__ = [
+    "Airframe",
+    "AllocationError",
+    "AllocationResult",
+    "ConfigError",
+    "ExitStatus",
+    "MassProperties",
+    "MorphquadError",
+    "ObserverDesignError",
+    "PlantInput",
+    "PlantOptions",
+    "PlantState",
+    "airframe_from_dict",
+    "allocate",
+    "dynamics",
+    "effectiveness_matrix",
+    "hover_speeds",
+    "inertia_rate",
+    "internal_angular_momentum",
+    "list_airframes",
+    "load_airframe",
+    "mass_properties",
+    "rk4_step",
+    "rotor_positions",
+]

@@ -81,4 +81,6 @@ def unknown_key_error(
     close = difflib.get_close_matches(key, valid, n=1, cutoff=0.5)
     fix = f"did you mean {close[0]!r}?" if close else f"valid keys are {', '.join(valid)}"
     name = f"{section}.{key}" if section else key
-    return ConfigError(name, key, f"one of the known keys of [{section or 'top level'}]", fix, source)
+    return ConfigError(
+        name, key, f"one of the known keys of [{section or 'top level'}]", fix, source
+    )

@@ -1,0 +1,239 @@
+"""Control allocation: effectiveness matrix, bounded allocation and saturation report.
+
+The wrench is ``F = [f, tau_x, tau_y, tau_z]``: total thrust ``f`` (N, along body -z) and the
+torques about the current CoG (N m, FRD body axes). ``F = M(theta) Omega`` with
+``Omega = [omega_1^2, ..., omega_4^2]`` ((rad/s)^2). Rows (NOTES.md C11):
+
+* thrust: ``c_t eta_i``;
+* ``tau_x = -c_t eta_i (y_i - y_cog)`` and ``tau_y = c_t eta_i (x_i - x_cog)`` from
+  ``tau = (r_i - r_cog) x (-f_i e_3)`` (paper Eq. 13, signed coordinates);
+* yaw: ``s_i c_m`` with ``s = [+1, -1, +1, -1]`` (paper Eq. 12).
+
+The paper's Eq. 12 with unsigned distances and a fixed sign pattern is ``rows="paper"``.
+"""
+
+from __future__ import annotations
+
+from typing import Literal
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+from jax import Array
+from jax.typing import ArrayLike
+
+from .airframe import Airframe, mass_properties, rotor_positions
+from .errors import AllocationError, ConfigError
+
+SINGULAR_TOL = 1e-6
+"""Threshold on the normalised determinant (2 for a square X of span ``L``) below which the
+allocation matrix is reported singular."""
+
+_PAPER_SIGNS = jnp.array([[1.0, -1.0, -1.0, 1.0], [1.0, 1.0, -1.0, -1.0]])
+
+
+def effectiveness_matrix(
+    airframe: Airframe,
+    arm_angles: ArrayLike,
+    cog: ArrayLike | None = None,
+    rows: Literal["signed", "paper"] = "signed",
+) -> Array:
+    """Effectiveness matrix ``M`` mapping rotor speeds squared to the wrench about the CoG.
+
+    Args:
+        airframe: the vehicle.
+        arm_angles: ``theta_i`` (rad), shape (..., 4).
+        cog: CoG in the body frame (m), shape (..., 3); computed from the arm angles if omitted.
+        rows: ``"signed"`` (default, Eq. 13 signed coordinates) or ``"paper"`` (Eq. 12 unsigned
+            distances with a fixed sign pattern; wrong once a motor crosses an axis).
+
+    Returns:
+        ``M``, shape (..., 4, 4): rows thrust (N), tau_x, tau_y, tau_z (N m) per (rad/s)^2.
+    """
+    if rows not in ("signed", "paper"):
+        raise ConfigError("rows", rows, "'signed' or 'paper'")
+    theta = jnp.asarray(arm_angles, dtype=airframe.body_mass.dtype)
+    if cog is None:
+        cog = mass_properties(airframe, theta).cog
+    r = rotor_positions(airframe, theta) - jnp.asarray(cog)[..., None, :]
+    kt = airframe.thrust_coefficient * airframe.thrust_efficiency
+    kt = jnp.broadcast_to(kt, r.shape[:-1])
+    if rows == "paper":
+        tx = kt * _PAPER_SIGNS[0] * jnp.abs(r[..., 1])
+        ty = kt * _PAPER_SIGNS[1] * jnp.abs(r[..., 0])
+    else:
+        tx = -kt * r[..., 1]
+        ty = kt * r[..., 0]
+    tz = jnp.broadcast_to(airframe.torque_coefficient * airframe.yaw_sign, kt.shape)
+    return jnp.stack([kt, tx, ty, tz], -2)
+
+
+def normalized_determinant(airframe: Airframe, matrix: ArrayLike) -> Array:
+    """``det M`` scaled to be dimensionless: 2 for a square X of the vehicle's span, 0 when singular.
+
+    ``det M = -2 c_t^3 c_m [(r1 - r3) x (r2 - r4)]``; dividing by ``c_t^3 c_m (2 L)^2`` with
+    ``L`` = :attr:`Airframe.span` makes it a shape measure (0 = singular).
+    """
+    m = jnp.asarray(matrix)
+    scale = airframe.thrust_coefficient**3 * airframe.torque_coefficient * (2 * airframe.span) ** 2
+    return jnp.abs(jnp.linalg.det(m)) / scale
+
+
+class AllocationResult(eqx.Module):
+    """Result of :func:`allocate` (leading batch shape ``...``).
+
+    Attributes:
+        rotor_speed: rotor speed commands within limits (rad/s), shape (..., 4).
+        achieved: wrench the commands produce, ``M @ omega^2``, shape (..., 4).
+        requested: the requested wrench, shape (..., 4).
+        saturated: rotors at a speed limit, shape (..., 4) bool.
+        yaw_limited: the yaw torque was reduced to stay feasible, shape (...) bool.
+        tilt_scale: factor (0 to 1) applied to the roll/pitch torques, shape (...).
+        thrust_limited: even zero roll/pitch/yaw torque was infeasible: speeds clipped, shape (...).
+        singular: the matrix is singular or ill-conditioned (rotor speeds are then hover-like
+            equal speeds for the requested thrust, not an inverse), shape (...) bool.
+        det_ratio: :func:`normalized_determinant`, shape (...).
+    """
+
+    rotor_speed: Array
+    achieved: Array
+    requested: Array
+    saturated: Array
+    yaw_limited: Array
+    tilt_scale: Array
+    thrust_limited: Array
+    singular: Array
+    det_ratio: Array
+
+
+def _feasible_interval(a: Array, c: Array, lo: Array, hi: Array) -> tuple[Array, Array]:
+    """Interval of ``s`` with ``lo <= a + c s <= hi`` for every component (last axis)."""
+    big = jnp.asarray(1e30, a.dtype)
+    safe_c = jnp.where(jnp.abs(c) > 1e-300, c, 1.0)
+    s1 = (lo - a) / safe_c
+    s2 = (hi - a) / safe_c
+    lower = jnp.where(
+        jnp.abs(c) > 1e-300, jnp.minimum(s1, s2), jnp.where((a >= lo) & (a <= hi), -big, big)
+    )
+    upper = jnp.where(
+        jnp.abs(c) > 1e-300, jnp.maximum(s1, s2), jnp.where((a >= lo) & (a <= hi), big, -big)
+    )
+    return jnp.max(lower, -1), jnp.min(upper, -1)
+
+
+def _allocate_one(airframe: Airframe, m: Array, wrench: Array, strategy: str) -> AllocationResult:
+    lo = airframe.rotor_speed_min**2
+    hi = airframe.rotor_speed_max**2
+    det_ratio = normalized_determinant(airframe, m)
+    singular = det_ratio < SINGULAR_TOL
+    m_safe = jnp.where(singular, jnp.eye(4, dtype=m.dtype), m)
+    minv = jnp.linalg.inv(m_safe)
+    e = jnp.eye(4, dtype=m.dtype)
+    if strategy == "unbounded":
+        omega_sq = jnp.maximum(minv @ wrench, 0.0)
+        yaw_lim = jnp.asarray(False)
+        scale = jnp.asarray(1.0, m.dtype)
+        thrust_lim = jnp.asarray(False)
+    else:
+        # Priority: thrust, then roll/pitch, then yaw. Omega(s_t, s_z) is affine in the tilt
+        # scale s_t (on tau_x, tau_y) and in tau_z, so each stage is a 1-D interval problem.
+        base = minv @ (wrench * jnp.array([1.0, 0.0, 0.0, 0.0]))
+        tilt_dir = minv @ (wrench * jnp.array([0.0, 1.0, 1.0, 0.0]))
+        yaw_dir = minv @ e[3]
+        t_lo, t_hi = _feasible_interval(base, tilt_dir, lo, hi)
+        tilt_ok = (t_lo <= t_hi) & (t_hi >= 0.0) & (t_lo <= 1.0)
+        scale = jnp.where(
+            tilt_ok, jnp.clip(1.0, jnp.maximum(t_lo, 0.0), jnp.minimum(t_hi, 1.0)), 0.0
+        )
+        base2 = base + scale * tilt_dir
+        z_lo, z_hi = _feasible_interval(base2, yaw_dir, lo, hi)
+        yaw_ok = z_lo <= z_hi
+        tau_z = jnp.where(yaw_ok, jnp.clip(wrench[3], z_lo, z_hi), 0.0)
+        omega_sq = base2 + tau_z * yaw_dir
+        thrust_lim = ~tilt_ok
+        yaw_lim = jnp.abs(tau_z - wrench[3]) > 1e-12 * (1.0 + jnp.abs(wrench[3]))
+        omega_sq = jnp.clip(omega_sq, lo, hi)
+    # Singular matrix: no inverse; equal speeds for the requested thrust.
+    kt_sum = jnp.sum(m[0])
+    hover_like = jnp.clip(jnp.full((4,), wrench[0] / kt_sum, m.dtype), lo, hi)
+    omega_sq = jnp.where(singular, hover_like, omega_sq)
+    speed = jnp.sqrt(jnp.maximum(omega_sq, 0.0))
+    tol = 1e-9 * hi
+    saturated = (omega_sq <= lo + tol) | (omega_sq >= hi - tol)
+    if strategy == "unbounded":
+        saturated = omega_sq <= tol
+    return AllocationResult(
+        rotor_speed=speed,
+        achieved=m @ omega_sq,
+        requested=wrench,
+        saturated=saturated,
+        yaw_limited=yaw_lim,
+        tilt_scale=jnp.where(singular, 0.0, scale),
+        thrust_limited=thrust_lim | singular,
+        singular=singular,
+        det_ratio=det_ratio,
+    )
+
+
+def allocate(
+    airframe: Airframe,
+    arm_angles: ArrayLike,
+    wrench: ArrayLike,
+    *,
+    strategy: Literal["prioritized", "unbounded"] = "prioritized",
+    rows: Literal["signed", "paper"] = "signed",
+    matrix: ArrayLike | None = None,
+    raise_on_singular: bool = True,
+) -> AllocationResult:
+    """Rotor speeds for a requested wrench, within ``[omega_min, omega_max]``.
+
+    Strategy ``"prioritized"`` (default): solve ``M Omega = F``; if a rotor leaves its limits,
+    keep the thrust and the roll/pitch torques and reduce the yaw torque to the nearest feasible
+    value; if that is not enough, scale the roll/pitch torques down by the largest feasible factor
+    (direction kept), then choose the feasible yaw nearest the request; if even pure thrust is
+    infeasible, clip the speeds. ``"unbounded"`` is the paper's ``Omega = M^-1 F`` (Eq. 15), only
+    floored at zero since ``omega^2 < 0`` has no meaning.
+
+    Args:
+        airframe: the vehicle.
+        arm_angles: ``theta_i`` (rad), shape (..., 4).
+        wrench: requested ``[f (N), tau_x, tau_y, tau_z (N m)]``, shape (..., 4).
+        strategy: ``"prioritized"`` or ``"unbounded"``.
+        rows: effectiveness-matrix rows, see :func:`effectiveness_matrix`.
+        matrix: precomputed ``M`` (..., 4, 4), to skip recomputing it.
+        raise_on_singular: raise :class:`AllocationError` on a singular matrix when called
+            eagerly (outside ``jit``); under ``jit`` the flag ``singular`` reports it.
+
+    Returns:
+        :class:`AllocationResult`.
+    """
+    if strategy not in ("prioritized", "unbounded"):
+        raise ConfigError("strategy", strategy, "'prioritized' or 'unbounded'")
+    theta = jnp.asarray(arm_angles, dtype=airframe.body_mass.dtype)
+    w = jnp.asarray(wrench, dtype=theta.dtype)
+    if w.shape[-1:] != (4,):
+        raise ConfigError("wrench", w.shape, "shape (..., 4): [thrust, tau_x, tau_y, tau_z]")
+    m = effectiveness_matrix(airframe, theta, rows=rows) if matrix is None else jnp.asarray(matrix)
+    batch = jnp.broadcast_shapes(m.shape[:-2], w.shape[:-1])
+    m_b = jnp.broadcast_to(m, batch + (4, 4)).reshape(-1, 4, 4)
+    w_b = jnp.broadcast_to(w, batch + (4,)).reshape(-1, 4)
+    out = jax.vmap(lambda mm, ww: _allocate_one(airframe, mm, ww, strategy))(m_b, w_b)
+    out = jax.tree_util.tree_map(lambda x: x.reshape(batch + x.shape[1:]), out)
+    eager = not isinstance(out.singular, jax.core.Tracer)
+    if raise_on_singular and eager and bool(jnp.any(out.singular)):
+        raise AllocationError(
+            "allocate: the effectiveness matrix is singular or ill-conditioned "
+            f"(normalised determinant {float(jnp.min(out.det_ratio)):.3g} < {SINGULAR_TOL}); "
+            "the rotor diagonals (r1 - r3) and (r2 - r4) are (nearly) parallel at these arm "
+            "angles. Fix: avoid this shape or move the hinges off the body centre."
+        )
+    return out
+
+
+def hover_speeds(airframe: Airframe, arm_angles: ArrayLike, gravity: float = 9.81) -> Array:
+    """Rotor speeds (rad/s) that hover the vehicle (thrust = m g, zero torque), shape (..., 4)."""
+    theta = jnp.asarray(arm_angles, dtype=airframe.body_mass.dtype)
+    f = airframe.total_mass * gravity
+    zeros = jnp.zeros(theta.shape[:-1])
+    w = jnp.stack([f + zeros, zeros, zeros, zeros], -1)
+    return allocate(airframe, theta, w, raise_on_singular=False).rotor_speed

@@ -1,0 +1,119 @@
+"""Command line: a thin layer over the library (every command is also a function)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from .errors import MorphquadError
+
+
+def airframe_report(name_or_path: str = "default", arms_deg: Sequence[float] | None = None) -> dict:
+    """Mass properties, allocation matrix and authority for the X, H and given shapes.
+
+    Returns a JSON-serialisable dict; ``morphquad airframe`` prints it.
+    """
+    import jax.numpy as jnp
+
+    from .airframe import load_airframe, mass_properties
+    from .allocation import effectiveness_matrix, hover_speeds, normalized_determinant
+
+    af = load_airframe(name_or_path)
+    shapes: dict[str, list[float]] = {"X": [45.0] * 4, "H": [0.0, 90.0, 0.0, 90.0]}
+    if arms_deg is not None:
+        shapes["given"] = [float(a) for a in arms_deg]
+    out: dict[str, Any] = {"airframe": af.name, "shapes": {}}
+    for label, deg in shapes.items():
+        theta = jnp.deg2rad(jnp.asarray(deg))
+        mp = mass_properties(af, theta)
+        m = effectiveness_matrix(af, theta)
+        hover = hover_speeds(af, theta)
+        wmax2 = float(af.rotor_speed_max) ** 2
+        # authority: largest |tau| on each axis with all rotors within [0, omega_max^2]
+        # while holding hover thrust (linear program solved in closed form per axis via
+        # the feasible interval along M^-1 e_k).
+        minv = np.linalg.inv(np.asarray(m))
+        base = minv @ np.array([float(mp.mass) * 9.81, 0, 0, 0])
+        auth = []
+        for k in (1, 2, 3):
+            d = minv[:, k]
+            lo, hi = -np.inf, np.inf
+            for bi, di in zip(base, d, strict=True):
+                if abs(di) < 1e-300:
+                    continue
+                a, b = (0 - bi) / di, (wmax2 - bi) / di
+                lo, hi = max(lo, min(a, b)), min(hi, max(a, b))
+            auth.append(float(min(abs(lo), abs(hi))))
+        out["shapes"][label] = {
+            "arm_angles_deg": deg,
+            "mass_kg": float(mp.mass),
+            "cog_m": np.asarray(mp.cog).tolist(),
+            "inertia_kg_m2": np.asarray(mp.inertia).tolist(),
+            "effectiveness_matrix": np.asarray(m).tolist(),
+            "condition_number": float(np.linalg.cond(np.asarray(m))),
+            "normalized_determinant": float(normalized_determinant(af, m)),
+            "hover_rotor_speed_rad_s": np.asarray(hover).tolist(),
+            "authority_at_hover_N_m": dict(zip(("roll", "pitch", "yaw"), auth, strict=True)),
+        }
+    return out
+
+
+def _print_airframe(rep: dict) -> None:
+    print(f"airframe: {rep['airframe']}")
+    for label, s in rep["shapes"].items():
+        print(f"\n== {label} shape, arms {s['arm_angles_deg']} deg ==")
+        print(
+            f"mass {s['mass_kg']:.4f} kg   CoG [m] {np.array2string(np.array(s['cog_m']), precision=5)}"
+        )
+        print("inertia about CoG [kg m^2]:")
+        print(np.array2string(np.array(s["inertia_kg_m2"]), precision=4, suppress_small=True))
+        print("effectiveness matrix (rows f, tau_x, tau_y, tau_z per (rad/s)^2):")
+        print(np.array2string(np.array(s["effectiveness_matrix"]), precision=3))
+        print(
+            f"condition number {s['condition_number']:.1f}, normalised det "
+            f"{s['normalized_determinant']:.3f}"
+        )
+        hs = ", ".join(f"{v:.1f}" for v in s["hover_rotor_speed_rad_s"])
+        print(f"hover rotor speeds [rad/s]: {hs}")
+        a = s["authority_at_hover_N_m"]
+        print(
+            f"authority at hover [N m]: roll {a['roll']:.4f}  pitch {a['pitch']:.4f}  "
+            f"yaw {a['yaw']:.4f}"
+        )
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The ``morphquad`` argument parser."""
+    p = argparse.ArgumentParser(prog="morphquad", description=__doc__)
+    sub = p.add_subparsers(dest="command", required=True)
+    a = sub.add_parser("airframe", help="mass properties and allocation of an airframe")
+    a.add_argument("airframe", nargs="?", default="default", help="preset name or TOML file")
+    a.add_argument("--arms-deg", nargs=4, type=float, metavar=("A1", "A2", "A3", "A4"))
+    a.add_argument("--json", action="store_true", help="machine-readable output")
+    return p
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``morphquad`` command."""
+    args = build_parser().parse_args(argv)
+    try:
+        if args.command == "airframe":
+            rep = airframe_report(args.airframe, args.arms_deg)
+            if args.json:
+                print(json.dumps(rep, indent=2))
+            else:
+                _print_airframe(rep)
+            return 0
+    except MorphquadError as exc:
+        print(f"morphquad: error: {exc}", file=sys.stderr)
+        return 2
+    return 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

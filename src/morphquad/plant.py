@@ -1,0 +1,214 @@
+"""Rigid-body dynamics of the morphing quadrotor with time-varying inertia; RK4 integrator.
+
+State (:class:`PlantState`, documented once here):
+
+=================  =====  =========================================================
+field              shape  meaning
+=================  =====  =========================================================
+``pos_w``          (3,)   position of the vehicle's CoG, NED world frame (m)
+``vel_w``          (3,)   velocity of the CoG, world frame (m/s)
+``quat_wb``        (4,)   attitude, scalar-first unit quaternion, body FRD -> world NED
+``omega_b``        (3,)   angular velocity of the body frame, body axes (rad/s)
+``rotor_speed``    (4,)   rotor speeds (rad/s)
+``arm_angle``      (4,)   arm angles ``theta_i`` (rad)
+=================  =====  =========================================================
+
+Equations (NOTES.md C7, C8), with ``J(theta)`` about the CoG and ``H_a`` the arms' internal
+angular momentum (optional, :func:`morphquad.airframe.internal_angular_momentum`)::
+
+    p' = v
+    m v' = m g e3 + R(q) (-f e3) + F_ext,w
+    J w' = tau + tau_ext,b - w x (J w + H_a) - J' w - H_a' + J W(Theta)^-1 d
+    q' = 1/2 q * [0, w]
+    omega_r' = (omega_cmd - omega_r) / tau_m          (0 without lag)
+    theta' = theta_rate                               (held over the step)
+
+Using the CoG as the translational state makes Newton's law exact while the CoG moves in the
+body frame. ``d`` (rad/s^2, shape (3,)) is the paper's channel disturbance on the roll, pitch and
+yaw angular accelerations; mapping it through ``W^-1`` makes it add exactly ``d`` to the Euler
+angle accelerations.
+"""
+
+from __future__ import annotations
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+from jax import Array
+
+from .actuators import rotor_speed_derivative
+from .airframe import Airframe, inertia_rate, internal_angular_momentum, mass_properties
+from .allocation import effectiveness_matrix
+from .frames import (
+    euler_from_quat,
+    euler_rate_matrix_inv,
+    quat_derivative,
+    quat_normalize,
+    quat_to_rotmat,
+)
+
+GRAVITY = 9.81
+"""Gravitational acceleration (m/s^2)."""
+
+
+class PlantState(eqx.Module):
+    """Plant state; see the module docstring for units and frames."""
+
+    pos_w: Array
+    vel_w: Array
+    quat_wb: Array
+    omega_b: Array
+    rotor_speed: Array
+    arm_angle: Array
+
+
+class PlantInput(eqx.Module):
+    """Inputs held constant over one plant step.
+
+    Attributes:
+        rotor_command: rotor speed commands (rad/s), shape (4,).
+        arm_rate: arm angular rates (rad/s), shape (4,).
+        force_w: external force at the CoG, world frame (N), shape (3,).
+        torque_b: external torque about the CoG, body frame (N m), shape (3,).
+        channel_accel: channel disturbances on roll, pitch, yaw (rad/s^2), shape (3,).
+    """
+
+    rotor_command: Array
+    arm_rate: Array
+    force_w: Array
+    torque_b: Array
+    channel_accel: Array
+
+    @staticmethod
+    def zeros(rotor_command: Array, arm_rate: Array | None = None) -> PlantInput:
+        """Input with the given rotor commands and no external load."""
+        z3 = jnp.zeros(3, rotor_command.dtype)
+        rate = jnp.zeros(4, rotor_command.dtype) if arm_rate is None else arm_rate
+        return PlantInput(rotor_command, rate, z3, z3, z3)
+
+
+class PlantOptions(eqx.Module):
+    """Static modelling options of the plant.
+
+    Attributes:
+        inertia_rate: include ``-J' omega`` (default True; False is the paper's Eq. 2, C8).
+        internal_momentum: include the arms' own angular momentum ``H_a`` (default False).
+        gravity: gravitational acceleration (m/s^2).
+    """
+
+    inertia_rate: bool = eqx.field(static=True, default=True)
+    internal_momentum: bool = eqx.field(static=True, default=False)
+    gravity: float = eqx.field(static=True, default=GRAVITY)
+
+
+DEFAULT_OPTIONS = PlantOptions()
+"""The default plant options."""
+
+
+def initial_state(
+    airframe: Airframe,
+    arm_angle: Array,
+    pos_w: Array | None = None,
+    vel_w: Array | None = None,
+    euler: Array | None = None,
+    omega_b: Array | None = None,
+    rotor_speed: Array | None = None,
+) -> PlantState:
+    """A plant state; omitted parts are zero (level, at rest), rotors at zero speed."""
+    dt = airframe.body_mass.dtype
+    z3 = jnp.zeros(3, dt)
+    from .frames import quat_from_euler
+
+    quat = quat_from_euler(z3 if euler is None else jnp.asarray(euler, dt))
+    return PlantState(
+        pos_w=z3 if pos_w is None else jnp.asarray(pos_w, dt),
+        vel_w=z3 if vel_w is None else jnp.asarray(vel_w, dt),
+        quat_wb=quat,
+        omega_b=z3 if omega_b is None else jnp.asarray(omega_b, dt),
+        rotor_speed=jnp.zeros(4, dt) if rotor_speed is None else jnp.asarray(rotor_speed, dt),
+        arm_angle=jnp.asarray(arm_angle, dt),
+    )
+
+
+def wrench(airframe: Airframe, state: PlantState) -> Array:
+    """Rotor wrench ``[f, tau_x, tau_y, tau_z]`` about the current CoG (N, N m), shape (4,)."""
+    m = effectiveness_matrix(airframe, state.arm_angle)
+    return m @ (state.rotor_speed**2)
+
+
+def dynamics(
+    state: PlantState, inp: PlantInput, airframe: Airframe, options: PlantOptions = DEFAULT_OPTIONS
+) -> PlantState:
+    """Time derivative of the plant state (a :class:`PlantState` of derivatives)."""
+    theta, rate = state.arm_angle, inp.arm_rate
+    mp = mass_properties(airframe, theta)
+    j = mp.inertia
+    w = state.omega_b
+    rot = quat_to_rotmat(state.quat_wb)
+    e3 = jnp.array([0.0, 0.0, 1.0], w.dtype)
+    wr = effectiveness_matrix(airframe, theta, cog=mp.cog) @ (state.rotor_speed**2)
+    acc = options.gravity * e3 + (rot @ (-wr[0] * e3) + inp.force_w) / mp.mass
+    euler = euler_from_quat(state.quat_wb)
+    h = j @ w
+    rhs = wr[1:] + inp.torque_b + j @ (euler_rate_matrix_inv(euler) @ inp.channel_accel)
+    if options.inertia_rate:
+        rhs = rhs - inertia_rate(airframe, theta, rate) @ w
+    if options.internal_momentum:
+        h_a, dh_a = jax.jvp(
+            lambda a: internal_angular_momentum(airframe, a, rate), (theta,), (rate,)
+        )
+        h = h + h_a
+        rhs = rhs - dh_a
+    w_dot = jnp.linalg.solve(j, rhs - jnp.cross(w, h))
+    return PlantState(
+        pos_w=state.vel_w,
+        vel_w=acc,
+        quat_wb=quat_derivative(state.quat_wb, w),
+        omega_b=w_dot,
+        rotor_speed=rotor_speed_derivative(airframe, state.rotor_speed, inp.rotor_command),
+        arm_angle=rate,
+    )
+
+
+def _axpy(a: float | Array, x: PlantState, y: PlantState) -> PlantState:
+    return jax.tree_util.tree_map(lambda xi, yi: yi + a * xi, x, y)
+
+
+def rk4_step(
+    state: PlantState,
+    inp: PlantInput,
+    dt: float,
+    airframe: Airframe,
+    options: PlantOptions = DEFAULT_OPTIONS,
+) -> PlantState:
+    """One classical fourth-order Runge-Kutta step of length ``dt`` (s), inputs held.
+
+    The quaternion is renormalised after the step. Without rotor lag the rotor speeds are
+    set to the (already limited) commands at the start of the step.
+    """
+    no_lag = ~(airframe.rotor_time_constant > 0)
+    state = eqx.tree_at(
+        lambda s: s.rotor_speed, state, jnp.where(no_lag, inp.rotor_command, state.rotor_speed)
+    )
+
+    def f(s: PlantState) -> PlantState:
+        return dynamics(s, inp, airframe, options)
+
+    k1 = f(state)
+    k2 = f(_axpy(dt / 2, k1, state))
+    k3 = f(_axpy(dt / 2, k2, state))
+    k4 = f(_axpy(dt, k3, state))
+    incr = jax.tree_util.tree_map(lambda a, b, c, d: (a + 2 * b + 2 * c + d) / 6, k1, k2, k3, k4)
+    new = _axpy(dt, incr, state)
+    return eqx.tree_at(lambda s: s.quat_wb, new, quat_normalize(new.quat_wb))
+
+
+def angular_momentum_world(
+    airframe: Airframe, state: PlantState, arm_rate: Array, internal: bool = False
+) -> Array:
+    """Angular momentum about the CoG in world axes (N m s): ``R (J w [+ H_a])``."""
+    j = mass_properties(airframe, state.arm_angle).inertia
+    h = j @ state.omega_b
+    if internal:
+        h = h + internal_angular_momentum(airframe, state.arm_angle, arm_rate)
+    return quat_to_rotmat(state.quat_wb) @ h
