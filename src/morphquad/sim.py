@@ -1,0 +1,510 @@
+"""Closed-loop simulation: ``simulate(scenario) -> SimResult``.
+
+One control sample of length ``dt`` (s) does, in order (NOTES.md C15, section 5):
+
+1. measure the plant (position, velocity, ZYX Euler angles and rates, arm angles) with
+   optional Gaussian noise;
+2. advance the arm command (the morph schedule) through the servo model (rate limit, lag);
+3. run the cascade controller (observers see the input applied over the last sample);
+4. evaluate disturbances at mid-sample, wind drag from the relative air velocity;
+5. log, including the true lumped disturbance ``f_true = x2' - b u - d`` of each attitude
+   channel computed from the plant's own derivative;
+6. advance the plant by ``plant_substeps`` RK4 steps with the rotor commands held.
+
+A run whose state becomes NaN or leaves the :class:`DivergenceLimits` ends with that
+:class:`~morphquad.errors.ExitStatus`; the state is frozen from then on and the result is
+truncated there (no traceback).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable
+from typing import Any, Literal
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax import Array
+
+from .actuators import clip_rotor_speed, servo_rate
+from .airframe import Airframe, mass_properties
+from .allocation import effectiveness_matrix
+from .controllers import (
+    ADRCChannel,
+    CascadeController,
+    Measurement,
+    PDChannel,
+)
+from .disturbances import (
+    DEFAULT_DRAG_COEFFS,
+    ChannelDisturbance,
+    ForceTorque,
+    Wind,
+    drag_force,
+    wind_series,
+)
+from .errors import ConfigError, ExitStatus
+from .frames import euler_from_quat, euler_rate_matrix, quat_to_rotmat
+from .morphing import AbstractMorphSchedule, Hold
+from .observers import ESO, AbstractObserver, GPIObserver, NonlinearESO, paper_gains
+from .plant import PlantInput, PlantOptions, PlantState, dynamics, initial_state, rk4_step
+from .references import AbstractReference, Setpoints
+
+# --------------------------------------------------------------------------------------------
+# Configuration
+
+
+@dataclasses.dataclass(frozen=True)
+class ObserverConfig:
+    """Observer settings.
+
+    Attributes:
+        kind: ``"gpi"`` (any order), ``"eso"`` (GPI with one extended state) or ``"nleso"``.
+        extended_states: ``m`` for ``"gpi"`` (4 in the paper).
+        bandwidth: ``w0`` (rad/s).
+        discretization: ``"zoh"`` (exact, default) or ``"euler"``.
+        gains: ``"binomial"`` or ``"paper"`` (the printed, unstable set; needs allow_unstable).
+        allow_unstable: build an unstable design with a warning instead of an error.
+    """
+
+    kind: Literal["gpi", "eso", "nleso"] = "gpi"
+    extended_states: int = 4
+    bandwidth: float = 50.0
+    discretization: Literal["zoh", "euler"] = "zoh"
+    gains: Literal["binomial", "paper"] = "binomial"
+    allow_unstable: bool = False
+
+    def build(self, dt: float) -> AbstractObserver:
+        """The observer for sample time ``dt`` (s)."""
+        if self.kind == "nleso":
+            return NonlinearESO(bandwidth=self.bandwidth, dt=dt)
+        if self.kind == "eso":
+            return ESO(bandwidth=self.bandwidth, dt=dt, discretization=self.discretization)
+        gains = paper_gains(self.bandwidth) if self.gains == "paper" else None
+        m = 4 if self.gains == "paper" else self.extended_states
+        return GPIObserver(
+            extended_states=m,
+            bandwidth=self.bandwidth,
+            dt=dt,
+            discretization=self.discretization,
+            gains=gains,
+            allow_unstable=self.allow_unstable,
+        )
+
+
+@dataclasses.dataclass(frozen=True)
+class ControllerConfig:
+    """Controller settings of a scenario (defaults: NOTES.md section 3 and C9, C13, C14).
+
+    Attributes:
+        attitude: ``"adrc"`` (Eq. 21 with :attr:`observer`) or ``"pd"`` (the paper's baseline).
+        observer: the attitude channels' observer.
+        kp, kd: attitude gains (1/s^2, 1/s); 100 and 20 in the paper.
+        position: ``"pd"`` or ``"adrc"`` outer loop; gains ``position_kp``, ``position_kd``.
+        position_observer: observer of the position channels when ``position = "adrc"``.
+        b_mode: ``"inertia"``, ``"paper"`` or ``"nominal"`` (see CascadeController).
+        rate_source: ``"measured"`` or ``"observer"`` rate for e' (C14).
+        mapping: ``"exact"`` or ``"small_angle"`` (C13).
+        max_tilt_deg: tilt limit (deg).
+        allocation: ``"prioritized"`` or ``"unbounded"`` (C12); ``allocation_rows``
+            ``"signed"`` or ``"paper"`` (C11).
+        monitors: passive observers run on every attitude channel beside the controller's, fed
+            the same measurements and applied inputs (e.g. an ESO to compare with the GPI).
+    """
+
+    attitude: Literal["adrc", "pd"] = "adrc"
+    observer: ObserverConfig = ObserverConfig()
+    kp: float = 100.0
+    kd: float = 20.0
+    position: Literal["pd", "adrc"] = "pd"
+    position_kp: float = 4.0
+    position_kd: float = 4.0
+    position_observer: ObserverConfig = ObserverConfig(kind="eso", bandwidth=10.0)
+    b_mode: Literal["inertia", "paper", "nominal"] = "inertia"
+    rate_source: Literal["measured", "observer"] = "measured"
+    mapping: Literal["exact", "small_angle"] = "exact"
+    max_tilt_deg: float = 35.0
+    allocation: Literal["prioritized", "unbounded"] = "prioritized"
+    allocation_rows: Literal["signed", "paper"] = "signed"
+    monitors: tuple[ObserverConfig, ...] = ()
+
+    def build(self, airframe: Airframe, dt: float) -> CascadeController:
+        """The cascade controller for ``airframe`` and sample time ``dt`` (s)."""
+
+        def channel(kind: str, kp: float, kd: float, obs: ObserverConfig, angle: bool) -> Any:
+            if kind == "pd":
+                return PDChannel(kp, kd, angle=angle)
+            return ADRCChannel(obs.build(dt), kp, kd, rate_source=self.rate_source, angle=angle)
+
+        att = tuple(
+            channel(self.attitude, self.kp, self.kd, self.observer, i == 2) for i in range(3)
+        )
+        pos = tuple(
+            channel(
+                self.position, self.position_kp, self.position_kd, self.position_observer, False
+            )
+            for _ in range(3)
+        )
+        return CascadeController(
+            airframe=airframe,
+            attitude=att,  # type: ignore[arg-type]
+            position=pos,  # type: ignore[arg-type]
+            dt=dt,
+            b_mode=self.b_mode,
+            mapping=self.mapping,
+            max_tilt=float(np.deg2rad(self.max_tilt_deg)),
+            allocation_strategy=self.allocation,
+            allocation_rows=self.allocation_rows,
+        )
+
+
+@dataclasses.dataclass(frozen=True)
+class InitialConditions:
+    """Initial plant state (SI, NED/FRD); arm angles in rad; rotors start at hover speed."""
+
+    pos_w: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    vel_w: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    euler: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    omega_b: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+
+class SensorNoise(eqx.Module):
+    """Gaussian measurement noise standard deviations (0 = none).
+
+    Attributes:
+        position: m. velocity: m/s. angle: rad. rate: rad/s.
+    """
+
+    position: Array = eqx.field(converter=jnp.asarray, default=0.0)
+    velocity: Array = eqx.field(converter=jnp.asarray, default=0.0)
+    angle: Array = eqx.field(converter=jnp.asarray, default=0.0)
+    rate: Array = eqx.field(converter=jnp.asarray, default=0.0)
+
+
+@dataclasses.dataclass(frozen=True)
+class DivergenceLimits:
+    """A run is ended as DIVERGED once it leaves these limits.
+
+    Attributes:
+        position: m from the origin. speed: m/s. rate: body rate (rad/s). tilt_deg: deg.
+    """
+
+    position: float = 1.0e3
+    speed: float = 100.0
+    rate: float = 60.0
+    tilt_deg: float = 89.0
+
+
+@dataclasses.dataclass(frozen=True)
+class Scenario:
+    """A complete simulation case. Build one in code or with :func:`morphquad.load_scenario`.
+
+    Attributes:
+        name: scenario name; description: free text.
+        airframe: the simulated vehicle (also the controller's model unless
+            ``controller_airframe`` is given).
+        duration: simulated time (s). dt: control and plant sample time (s).
+        plant_substeps: RK4 steps per control sample.
+        initial: initial state; the arms start at ``morph(0)``.
+        reference: position/yaw reference.
+        morph: arm-angle command schedule (the servo follows it within its limits).
+        disturbance: channel angular-acceleration disturbances (rad/s^2).
+        force_torque: external force and torque (N, N m) in body or world frame.
+        wind: wind model acting through the linear drag ``drag_coeffs`` (N s/m, body axes).
+        noise: sensor noise; seed: its random seed (also of the turbulence).
+        controller: controller settings.
+        plant: plant modelling options.
+        limits: divergence limits.
+        controller_airframe: the controller's model of the vehicle (model mismatch studies).
+    """
+
+    name: str = "custom"
+    airframe: Airframe | None = None
+    duration: float = 10.0
+    dt: float = 1e-3
+    plant_substeps: int = 1
+    initial: InitialConditions = InitialConditions()
+    reference: AbstractReference | None = None
+    morph: AbstractMorphSchedule | None = None
+    disturbance: ChannelDisturbance = dataclasses.field(default_factory=ChannelDisturbance)
+    force_torque: ForceTorque = dataclasses.field(default_factory=ForceTorque)
+    wind: Wind | None = None
+    drag_coeffs: tuple[float, float, float] = DEFAULT_DRAG_COEFFS
+    noise: SensorNoise = dataclasses.field(default_factory=SensorNoise)
+    seed: int = 0
+    controller: ControllerConfig = ControllerConfig()
+    plant: PlantOptions = PlantOptions()
+    limits: DivergenceLimits = DivergenceLimits()
+    controller_airframe: Airframe | None = None
+    description: str = ""
+
+    def __post_init__(self) -> None:
+        if not self.duration > 0:
+            raise ConfigError("duration", self.duration, "a duration > 0 s")
+        if not 0 < self.dt <= 0.05:
+            raise ConfigError("dt", self.dt, "a sample time in (0, 0.05] s", "e.g. dt = 0.001")
+        if not isinstance(self.plant_substeps, int) or self.plant_substeps < 1:
+            raise ConfigError("plant_substeps", self.plant_substeps, "an integer >= 1")
+
+    @property
+    def n_steps(self) -> int:
+        """Number of control samples."""
+        return int(round(self.duration / self.dt))
+
+    def replace(self, **changes: Any) -> Scenario:
+        """A copy with some fields changed."""
+        return dataclasses.replace(self, **changes)
+
+
+# --------------------------------------------------------------------------------------------
+# The compiled model
+
+
+class SimModel(eqx.Module):
+    """Every numeric component of a run, as one pytree (what :func:`simulate_batch` vmaps)."""
+
+    airframe: Airframe
+    controller: CascadeController
+    monitors: tuple[AbstractObserver, ...]
+    reference: AbstractReference
+    morph: AbstractMorphSchedule
+    disturbance: ChannelDisturbance
+    force_torque: ForceTorque
+    wind: Wind | None
+    drag_coeffs: Array
+    noise: SensorNoise
+    init_pos: Array
+    init_vel: Array
+    init_euler: Array
+    init_omega: Array
+    dt: float = eqx.field(static=True)
+    n_steps: int = eqx.field(static=True)
+    substeps: int = eqx.field(static=True)
+    plant: PlantOptions = eqx.field(static=True)
+    limits: DivergenceLimits = eqx.field(static=True)
+
+
+def build_model(scenario: Scenario) -> SimModel:
+    """Build the :class:`SimModel` of a scenario (observers designed, gains checked)."""
+    from .airframe import load_airframe
+
+    af = scenario.airframe if scenario.airframe is not None else load_airframe("default")
+    ctrl_af = scenario.controller_airframe if scenario.controller_airframe is not None else af
+    f = jnp.float64
+    return SimModel(
+        airframe=af,
+        controller=scenario.controller.build(ctrl_af, scenario.dt),
+        monitors=tuple(m.build(scenario.dt) for m in scenario.controller.monitors),
+        reference=scenario.reference
+        if scenario.reference is not None
+        else Setpoints([0.0], [[0.0, 0.0, 0.0]]),
+        morph=scenario.morph
+        if scenario.morph is not None
+        else Hold(jnp.deg2rad(jnp.full(4, 45.0))),
+        disturbance=scenario.disturbance,
+        force_torque=scenario.force_torque,
+        wind=scenario.wind,
+        drag_coeffs=jnp.asarray(scenario.drag_coeffs, f),
+        noise=scenario.noise,
+        init_pos=jnp.asarray(scenario.initial.pos_w, f),
+        init_vel=jnp.asarray(scenario.initial.vel_w, f),
+        init_euler=jnp.asarray(scenario.initial.euler, f),
+        init_omega=jnp.asarray(scenario.initial.omega_b, f),
+        dt=scenario.dt,
+        n_steps=scenario.n_steps,
+        substeps=scenario.plant_substeps,
+        plant=scenario.plant,
+        limits=scenario.limits,
+    )
+
+
+def _measure(state: PlantState, noise: SensorNoise, key: Array) -> Measurement:
+    euler = euler_from_quat(state.quat_wb)
+    rate = euler_rate_matrix(euler) @ state.omega_b
+    k = jax.random.split(key, 4)
+    n3 = lambda kk: jax.random.normal(kk, (3,), state.pos_w.dtype)  # noqa: E731
+    return Measurement(
+        pos_w=state.pos_w + noise.position * n3(k[0]),
+        vel_w=state.vel_w + noise.velocity * n3(k[1]),
+        euler=euler + noise.angle * n3(k[2]),
+        euler_rate=rate + noise.rate * n3(k[3]),
+        arm_angle=state.arm_angle,
+    )
+
+
+def _euler_accel(state: PlantState, deriv: PlantState) -> Array:
+    """Second derivative of the ZYX Euler angles (rad/s^2) from the plant derivative."""
+
+    def rate(q: Array, w: Array) -> Array:
+        return euler_rate_matrix(euler_from_quat(q)) @ w
+
+    _, acc = jax.jvp(rate, (state.quat_wb, state.omega_b), (deriv.quat_wb, deriv.omega_b))
+    return acc
+
+
+class _Carry(eqx.Module):
+    plant: PlantState
+    ctrl: Any
+    monitors: tuple[Any, ...]
+    mon_u: Array
+    mon_b: Array
+    status: Array
+    step_end: Array
+
+
+def _status_of(state: PlantState, limits: DivergenceLimits) -> Array:
+    leaves = jax.tree_util.tree_leaves(state)
+    finite = jnp.all(jnp.stack([jnp.all(jnp.isfinite(x)) for x in leaves]))
+    tilt_cos = quat_to_rotmat(state.quat_wb)[2, 2]
+    out = (
+        (jnp.linalg.norm(state.pos_w) > limits.position)
+        | (jnp.linalg.norm(state.vel_w) > limits.speed)
+        | (jnp.linalg.norm(state.omega_b) > limits.rate)
+        | (tilt_cos < np.cos(np.deg2rad(limits.tilt_deg)))
+    )
+    return jnp.where(
+        ~finite,
+        ExitStatus.NAN.code,
+        jnp.where(out, ExitStatus.DIVERGED.code, ExitStatus.SUCCESS.code),
+    )
+
+
+def run_model(
+    model: SimModel, key: Array, reducer: Callable[[dict[str, Array]], Any] | None = None
+) -> tuple[dict[str, Array], Array, Array]:
+    """Run a model; pure and jit/vmap-able.
+
+    Args:
+        model: the :class:`SimModel`.
+        key: ``jax.random`` key of the sensor noise and turbulence.
+        reducer: if given, each sample's log is passed through it before stacking (summary
+            studies keep only what they need).
+
+    Returns:
+        ``(log, status, step_end)``: the per-sample log (arrays with leading time axis),
+        the :class:`ExitStatus` code and the sample index where the run ended.
+    """
+    af, ctrl, dt = model.airframe, model.controller, model.dt
+    k_wind, k_noise = jax.random.split(key)
+    wind_w = wind_series(model.wind, k_wind, dt, model.n_steps) if model.wind is not None else None
+    theta0 = jnp.clip(model.morph(0.0), af.arm_min, af.arm_max)
+    from .allocation import hover_speeds
+
+    hover = hover_speeds(af, theta0, model.plant.gravity)
+    s0 = initial_state(
+        af, theta0, model.init_pos, model.init_vel, model.init_euler, model.init_omega, hover
+    )
+    m0 = _measure(s0, model.noise, jax.random.fold_in(k_noise, 0))
+    carry0 = _Carry(
+        plant=s0,
+        ctrl=ctrl.init(m0, hover),
+        monitors=tuple(jax.vmap(obs.init)(m0.euler) for obs in model.monitors),
+        mon_u=jnp.zeros(3),
+        mon_b=jnp.ones(3),
+        status=jnp.asarray(ExitStatus.SUCCESS.code),
+        step_end=jnp.asarray(model.n_steps),
+    )
+
+    def body(carry: _Carry, k: Array) -> tuple[_Carry, Any]:
+        t = k * dt
+        s = carry.plant
+        meas = _measure(s, model.noise, jax.random.fold_in(k_noise, k + 1))
+        arm_rate = servo_rate(af, s.arm_angle, model.morph(t + dt), dt)
+        ref = model.reference(t)
+        ctrl_state, out = ctrl.step(carry.ctrl, meas, ref)
+        cmd = clip_rotor_speed(af, out.rotor_command)
+        mons = tuple(
+            jax.vmap(obs.step)(ms, meas.euler, carry.mon_u, carry.mon_b)
+            for obs, ms in zip(model.monitors, carry.monitors, strict=True)
+        )
+        t_mid = t + 0.5 * dt
+        d_ch = model.disturbance(t_mid)
+        f_ext, tau_ext = model.force_torque(t_mid)
+        rot = quat_to_rotmat(s.quat_wb)
+        if model.force_torque.frame == "body":
+            f_ext_w, tau_ext_b = rot @ f_ext, tau_ext
+        else:
+            f_ext_w, tau_ext_b = f_ext, rot.T @ tau_ext
+        if wind_w is not None:
+            v_rel = rot.T @ (s.vel_w - wind_w[k])
+            f_ext_w = f_ext_w + rot @ drag_force(v_rel, model.drag_coeffs)
+        inp = PlantInput(cmd, arm_rate, f_ext_w, tau_ext_b, d_ch)
+        # true lumped disturbance of each attitude channel, with the torque actually applied
+        no_lag = ~(af.rotor_time_constant > 0)
+        s_now = eqx.tree_at(lambda x: x.rotor_speed, s, jnp.where(no_lag, cmd, s.rotor_speed))
+        deriv = dynamics(s_now, inp, af, model.plant)
+        mp = mass_properties(af, s.arm_angle)
+        tau_applied = (effectiveness_matrix(af, s.arm_angle, cog=mp.cog) @ s_now.rotor_speed**2)[1:]
+        f_true = _euler_accel(s_now, deriv) - out.b * tau_applied - d_ch
+        # plant
+        new = s
+        for _ in range(model.substeps):
+            new = rk4_step(new, inp, dt / model.substeps, af, model.plant)
+        alive = carry.status == ExitStatus.SUCCESS.code
+        status = jnp.where(alive, _status_of(new, model.limits), carry.status)
+        ended_now = alive & (status != ExitStatus.SUCCESS.code)
+        keep = lambda a, b: jax.tree_util.tree_map(  # noqa: E731
+            lambda x, y: jnp.where(alive, x, y), a, b
+        )
+        est = ctrl.attitude_estimates(ctrl_state)
+        log: dict[str, Array] = {
+            "pos_w": s.pos_w,
+            "vel_w": s.vel_w,
+            "euler": euler_from_quat(s.quat_wb),
+            "omega_b": s.omega_b,
+            "arm_angle": s.arm_angle,
+            "rotor_speed": s_now.rotor_speed,
+            "rotor_command": cmd,
+            "pos_ref": ref.pos_w,
+            "yaw_ref": ref.yaw,
+            "attitude_sp": out.attitude_sp,
+            "acc_cmd": out.acc_cmd,
+            "wrench_cmd": out.wrench_cmd,
+            "wrench_applied": out.wrench_applied,
+            "b": out.b,
+            "cog": mp.cog,
+            "inertia": mp.inertia,
+            "est_x1": est.x1,
+            "est_x2": est.x2,
+            "est_f": est.f,
+            "f_true": f_true,
+            "d_ext": d_ch,
+            "saturated": out.allocation.saturated,
+            "yaw_limited": out.allocation.yaw_limited,
+            "tilt_scale": out.allocation.tilt_scale,
+            "singular": out.allocation.singular,
+        }
+        for i, (obs, ms) in enumerate(zip(model.monitors, mons, strict=True)):
+            e = jax.vmap(obs.estimate)(ms)
+            log[f"mon{i}_f"] = e.f
+            log[f"mon{i}_x1"] = e.x1
+        new_carry = _Carry(
+            plant=keep(new, s),
+            ctrl=keep(ctrl_state, carry.ctrl),
+            monitors=keep(mons, carry.monitors),
+            mon_u=out.wrench_applied[1:],
+            mon_b=out.b,
+            status=status,
+            step_end=jnp.where(ended_now, k + 1, carry.step_end),
+        )
+        return new_carry, (log if reducer is None else reducer(log))
+
+    final, logs = jax.lax.scan(body, carry0, jnp.arange(model.n_steps))
+    return logs, final.status, final.step_end
+
+
+_run_jit = eqx.filter_jit(run_model)
+
+
+def simulate(scenario: Scenario) -> Any:
+    """Simulate a scenario and return a :class:`~morphquad.results.SimResult`.
+
+    A run that diverges or produces NaN ends with that status and the data up to that point.
+    """
+    from .results import SimResult
+
+    model = build_model(scenario)
+    logs, status, step_end = _run_jit(model, jax.random.PRNGKey(scenario.seed))
+    return SimResult.from_logs(scenario, jax.device_get(logs), int(status), int(step_end), model)
