@@ -88,13 +88,43 @@ def _print_airframe(rep: dict) -> None:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    """The ``morphquad`` argument parser."""
+    """The ``morphquad`` argument parser (each subcommand's block belongs to its module)."""
     p = argparse.ArgumentParser(prog="morphquad", description=__doc__)
     sub = p.add_subparsers(dest="command", required=True)
+    # -- airframe (airframe.py)
     a = sub.add_parser("airframe", help="mass properties and allocation of an airframe")
     a.add_argument("airframe", nargs="?", default="default", help="preset name or TOML file")
     a.add_argument("--arms-deg", nargs=4, type=float, metavar=("A1", "A2", "A3", "A4"))
     a.add_argument("--json", action="store_true", help="machine-readable output")
+    # -- list / check / run (scenario.py, runner.py)
+    sub.add_parser("list", help="built-in airframes and scenarios")
+    c = sub.add_parser("check", help="validate a scenario file without running it")
+    c.add_argument("scenario", help="scenario name or TOML file")
+    r = sub.add_parser("run", help="simulate a scenario, print metrics, save results")
+    r.add_argument("scenario", help="scenario name or TOML file")
+    r.add_argument("--out", default=None, help="output folder (result .nc, .csv, figures)")
+    r.add_argument("--plot", action="store_true", help="write figures (PNG and SVG)")
+    # -- reproduce (reproduce.py)
+    rp = sub.add_parser("reproduce", help="reproduce every result of the paper")
+    rp.add_argument("--out", default="reproduce-out", help="output folder")
+    rp.add_argument("--no-progress", action="store_true", help="no progress display")
+    # -- montecarlo (montecarlo.py)
+    mc = sub.add_parser("montecarlo", help="Monte-Carlo study of a scenario")
+    mc.add_argument("scenario", help="scenario name or TOML file")
+    mc.add_argument("--runs", type=int, default=100)
+    mc.add_argument(
+        "--vary",
+        action="append",
+        default=[],
+        metavar="SPEC",
+        help="a parameter distribution, e.g. 'airframe.body_mass=normal:0.3,0.03'",
+    )
+    mc.add_argument("--seed", type=int, default=0)
+    mc.add_argument("--chunk", type=int, default=None, help="runs per chunk")
+    mc.add_argument("--out", default="montecarlo-out", help="output folder (resumable)")
+    mc.add_argument("--workers", type=int, default=None, help="local Dask cluster of N processes")
+    mc.add_argument("--scheduler", default=None, help="address of a Dask scheduler")
+    mc.add_argument("--no-progress", action="store_true")
     return p
 
 
@@ -109,6 +139,18 @@ def main(argv: Sequence[str] | None = None) -> int:
             else:
                 _print_airframe(rep)
             return 0
+        if args.command in ("list", "check", "run"):
+            from . import runner
+
+            return int(runner.main(args))
+        if args.command == "reproduce":
+            from . import reproduce
+
+            return int(reproduce.main(args))
+        if args.command == "montecarlo":
+            from . import montecarlo
+
+            return int(montecarlo.main(args))
     except MorphquadError as exc:
         print(f"morphquad: error: {exc}", file=sys.stderr)
         return 2
