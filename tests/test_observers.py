@@ -22,6 +22,8 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 import scipy.signal
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from morphquad.errors import ConfigError, ObserverDesignError
 from morphquad.observers import (
@@ -179,6 +181,11 @@ def test_euler_stability_limit():
         GPIObserver(4, W0, dt=2.1 / W0, discretization="euler")
     with pytest.warns(UserWarning, match="forward Euler"):
         GPIObserver(4, W0, dt=2.1 / W0, discretization="euler", allow_unstable=True)
+    # Explicit gains: |1 + dt p| < 1 iff dt < -2 Re(p)/|p|^2; poles -50, -100 give dt < 0.02 s.
+    g = np.poly([-50.0, -100.0, -100.0])[1:]
+    GPIObserver(1, gains=g, dt=0.019, discretization="euler")
+    with pytest.raises(ObserverDesignError, match=r"spectral radius 1\.2.*below 0\.02 s"):
+        GPIObserver(1, gains=g, dt=0.022, discretization="euler")
 
 
 @pytest.mark.parametrize("m", [1, 2, 4, 6])
@@ -202,6 +209,24 @@ def test_zoh_discrete_characteristic_polynomial(m, dt):
     F = (phi_s - np.eye(n)) / (1 - q)
     L_ctrl = (1 - q) * control.acker(F.T, phi_s[:1].T, np.full(n, -1.0)).ravel() * s
     np.testing.assert_allclose(L_ctrl, L, rtol=1e-6)
+
+
+@settings(max_examples=30, deadline=None)
+@given(
+    m=st.integers(1, 6),
+    w0=st.floats(1.0, 500.0),
+    dt=st.floats(1e-5, 1e-2),
+)
+def test_zoh_poles_property(m, w0, dt):
+    # [N] sec. 4 for any bandwidth and sample time: all poles at exp(-w0 dt). Checked on the
+    # normalised error matrix (M - q I)/(1 - q) (scaled coordinates), which must be nilpotent:
+    # its characteristic polynomial is s^(m+2).
+    obs = GPIObserver(m, w0, dt=dt)
+    n, q = m + 2, math.exp(-w0 * dt)
+    s = w0 ** np.arange(n)
+    m_s = discrete_error_matrix(obs) * s[None, :] / s[:, None]
+    poly = np.poly((m_s - q * np.eye(n)) / (1 - q))
+    np.testing.assert_allclose(poly, np.eye(n + 1)[0], atol=1e-7)
 
 
 # ------------------------------------------------------------------------- polynomial tracking
@@ -271,27 +296,36 @@ def test_sine_residual_continuous_limit(m):
     np.testing.assert_allclose(amp, expected, rtol=2e-2)
 
 
-@pytest.mark.parametrize("m", [1, 4])
-def test_sine_residual_discrete_zoh(m):
+@pytest.mark.parametrize(
+    ("m", "disc", "measured"),
+    [(1, "zoh", 0.9502), (4, "zoh", 2.961e-4), (1, "euler", 0.9261), (4, "euler", 3.207e-2)],
+)
+def test_sine_residual_discrete(m, disc, measured):
     # Independent discrete figure at dt = 1e-3 ([N] sec. 5: derive the discrete value first).
-    # Truth chi_k = [x1, x2, f, f', .., f^(m-1)](t_k) obeys chi_k = Phi chi_{k-1} + r_k (r: Taylor
-    # remainder). The current observer gives eps_k = chi_k - X_k = M eps_{k-1} + (I - LC) r_k with
-    # M = (I - LC) Phi. For f = Im(F e^{jwt}), phasors: chi^ = F [(jw)^-2, (jw)^-1, 1, jw, ..],
-    # r^ = (I - Phi/z) chi^, eps^ = (I - M/z)^-1 (I - LC) r^, z = exp(j w dt); residual = |eps^_2|.
+    # With u = 0 both forms are X_k = M X_{k-1} + L y_k, M = (I - LC) Phi (zoh) or Phi - LC (euler,
+    # Phi = I + dt A, L = dt lambda), built here from discrete_matrices. The truth
+    # chi_k = [x1, x2, f, f', .., f^(m-1)](t_k) gives eps_k = chi_k - X_k = M eps_{k-1} +
+    # (I - LC) chi_k - M chi_{k-1}. For f = Im(F e^{jwt}) the steady phasors are
+    # chi^ = F [(jw)^-2, (jw)^-1, 1, jw, ..] and eps^ = (I - M/z)^-1 (I - LC - M/z) chi^,
+    # z = exp(j w dt); the residual amplitude is |eps^_2|. Tolerance 0.1 % (least-squares fit over
+    # one period after a 1 s transient; the transient is below 1e-15 there).
+    # Figures: zoh is within 3 % of the continuous 8 |G(j2)| (0.958, 3.06e-4); forward Euler at
+    # m = 4 is 100 x worse (0.032, an O(f' dt) discretisation residual, [N] sec. 5).
     dt, w = 1e-3, 2.0
-    obs = GPIObserver(m, W0, dt=dt)
+    obs = GPIObserver(m, W0, dt=dt, discretization=disc)
     phi, _, L = discrete_matrices(obs)
     n = m + 2
     s = W0 ** np.arange(n)  # scaled coordinates (similarity) for conditioning
     phi_s, L_s = phi * s[None, :] / s[:, None], L / s
     ilc = np.eye(n) - np.outer(L_s, np.eye(n)[0])
-    m_s = ilc @ phi_s
+    m_s = ilc @ phi_s if disc == "zoh" else phi_s - np.outer(L_s, np.eye(n)[0])
     chi = 8.0 * (1j * w) ** (np.arange(n) - 2.0) / s
     z = np.exp(1j * w * dt)
-    eps = np.linalg.solve(np.eye(n) - m_s / z, ilc @ (chi - phi_s @ chi / z))
+    eps = np.linalg.solve(np.eye(n) - m_s / z, (ilc - m_s / z) @ chi)
     expected = abs(eps[2]) * W0**2
     amp = _sine_residual(obs, dt, 1.0 + math.pi)
     np.testing.assert_allclose(amp, expected, rtol=1e-3)
+    np.testing.assert_allclose(amp, measured, rtol=1e-3)
 
 
 # ------------------------------------------------------------------------------ step and noise
@@ -376,8 +410,9 @@ def test_time_varying_b():
 def test_float32_close_to_float64():
     # m = 4, w0 = 50, f = 8 sin 2t, |y| <= 2 rad. Rounding y and the state to float32 acts like
     # measurement noise of std ~ ulp(2 rad)/sqrt(12) = 6.9e-8 rad; through the noise gain of the
-    # observer (about 1.9e5 (rad/s^2)/rad, computed below) that is ~0.013 rad/s^2 std. Tolerance:
-    # max |f32 - f64| < 10 x this std (and well under 1 % of the amplitude 8).
+    # observer (3.8e3 (rad/s^2)/rad, computed below) that is ~2.6e-4 rad/s^2 std. Tolerance:
+    # max |f32 - f64| < 10 x this std (and well under 1 % of the amplitude 8). Measured: max 5.0e-4,
+    # std 1.4e-4 rad/s^2 (6e-5 of the amplitude).
     dt, n = 1e-3, 3000
     y = sampled_truth(lambda t: -2 * np.sin(2 * t), dt, n)  # x(0) = 0, x'(0) = -4
     f64 = run_f(GPIObserver(4, W0, dt=dt), y)
@@ -385,8 +420,32 @@ def test_float32_close_to_float64():
     f32 = run_f(obs32, y, dtype=jnp.float32)
     assert f32.dtype == np.float32
     bound = 10 * noise_gain(obs32) * np.spacing(np.float32(2.0)) / math.sqrt(12)
-    assert bound < 0.08
+    assert bound < 5e-3
     assert np.max(np.abs(f32[500:] - f64[500:])) < bound
+
+
+def test_naive_float32_is_much_worse():
+    # Optional contrast for the test above: the same zoh design run naively in float32, physical
+    # coordinates and x1_hat stored as an absolute angle, loses a 2 rad angle's ulp (2.4e-7 rad) at
+    # every step in the state itself; measured max error 0.013 rad/s^2 against 5e-4 for the library.
+    dt, n = 1e-3, 3000
+    y = sampled_truth(lambda t: -2 * np.sin(2 * t), dt, n)
+    obs = GPIObserver(4, W0, dt=dt)
+    f64 = run_f(obs, y)
+    phi, _, L = (jnp.asarray(a, jnp.float32) for a in discrete_matrices(obs))
+
+    def body(x, yk):
+        p = phi @ x
+        x = p + L * (yk - p[0])
+        return x, x[2]
+
+    y32 = jnp.asarray(y, jnp.float32)
+    _, fn = jax.jit(lambda y: jax.lax.scan(body, jnp.zeros(6, jnp.float32).at[0].set(y[0]), y[1:]))(
+        y32
+    )
+    f32 = run_f(GPIObserver(4, W0, dt=dt, dtype=jnp.float32), y, dtype=jnp.float32)
+    naive_err = np.max(np.abs(np.asarray(fn)[500:] - f64[501:]))
+    assert naive_err > 10 * np.max(np.abs(f32[500:] - f64[500:]))
 
 
 def test_jit_equals_eager_and_vmap_equals_loop():
@@ -439,9 +498,10 @@ def test_non_positive_bandwidth_and_dt(name, value):
         GPIObserver(**{name: value})
 
 
-def test_wrong_gains_length():
+@pytest.mark.parametrize("gains", [[1.0, 2.0, 3.0], [1.0] * 7, ["a"] * 6, [1.0] * 5 + [np.nan]])
+def test_wrong_gains_length(gains):
     with pytest.raises(ConfigError, match=r"gains: got .*expected 6 finite numbers"):
-        GPIObserver(4, gains=[1.0, 2.0, 3.0])
+        GPIObserver(4, gains=gains)
 
 
 def test_bad_discretization():
@@ -452,6 +512,12 @@ def test_bad_discretization():
 def test_bad_dtype():
     with pytest.raises(ConfigError, match="dtype.*floating"):
         GPIObserver(dtype=jnp.int32)
+
+
+def test_nonlinear_eso_unstable_euler():
+    # Linear core s^3 + 3w s^2 + 3w^2/sqrt(delta) s + w^3/delta^0.75 under forward Euler at dt = 0.02.
+    with pytest.raises(ObserverDesignError, match="nonlinear ESO is unstable"):
+        NonlinearESO(W0, dt=0.02)
 
 
 def test_nonlinear_eso_bad_delta():

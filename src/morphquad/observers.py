@@ -219,7 +219,8 @@ class GPIObserver(AbstractObserver):
 
     Attributes:
         gains: continuous gains ``lambda_0..lambda_{m+1}`` (numpy float64).
-        scale: state scaling ``w`` in rad/s (state component ``i`` stored as ``X_i / w^i``).
+        scale: state scaling ``w`` in rad/s (``X_i`` stored as ``X_i / w^i``; see the module
+            docstring for the state layout).
         binomial: whether the gains are the default binomial ones.
     """
 
@@ -262,7 +263,10 @@ class GPIObserver(AbstractObserver):
             poles = np.full(n, -w0, dtype=complex)
             scale = w0
         else:
-            lam = np.asarray(gains, dtype=float).ravel()
+            try:
+                lam = np.asarray(gains, dtype=float).ravel()
+            except (TypeError, ValueError):
+                lam = np.full(0, np.nan)
             if lam.shape != (n,) or not np.all(np.isfinite(lam)):
                 raise ConfigError(
                     "gains",
