@@ -27,6 +27,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 from jax import Array
+from jax.typing import ArrayLike
 
 from .actuators import clip_rotor_speed, servo_rate
 from .airframe import Airframe, mass_properties
@@ -177,10 +178,10 @@ class SensorNoise(eqx.Module):
         position: m. velocity: m/s. angle: rad. rate: rad/s.
     """
 
-    position: Array = eqx.field(converter=jnp.asarray, default=0.0)
-    velocity: Array = eqx.field(converter=jnp.asarray, default=0.0)
-    angle: Array = eqx.field(converter=jnp.asarray, default=0.0)
-    rate: Array = eqx.field(converter=jnp.asarray, default=0.0)
+    position: ArrayLike = eqx.field(converter=jnp.asarray, default=0.0)
+    velocity: ArrayLike = eqx.field(converter=jnp.asarray, default=0.0)
+    angle: ArrayLike = eqx.field(converter=jnp.asarray, default=0.0)
+    rate: ArrayLike = eqx.field(converter=jnp.asarray, default=0.0)
 
 
 @dataclasses.dataclass(frozen=True)
