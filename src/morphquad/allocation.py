@@ -121,6 +121,32 @@ def _feasible_interval(a: Array, c: Array, lo: Array, hi: Array) -> tuple[Array,
     return jnp.max(lower, -1), jnp.min(upper, -1)
 
 
+def _tilt_interval(a: Array, c: Array, y: Array, lo: Array, hi: Array) -> tuple[Array, Array]:
+    """Interval of ``s`` for which SOME ``z`` gives ``lo <= a + c s + y z <= hi`` (last axis).
+
+    Each rotor with ``y_i != 0`` bounds ``z`` between two lines in ``s`` with slope
+    ``-c_i / y_i``; a ``z`` exists iff every lower line lies below every upper line, one linear
+    inequality in ``s`` per pair of rotors. Rotors with ``y_i = 0`` bound ``s`` directly.
+    """
+    big = jnp.asarray(1e30, a.dtype)
+    has_y = jnp.abs(y) > 1e-300
+    safe_y = jnp.where(has_y, y, 1.0)
+    p1 = (lo - a) / safe_y
+    p2 = (hi - a) / safe_y
+    pl = jnp.where(has_y, jnp.where(y > 0, p1, p2), -big)  # z >= pl + q s
+    pu = jnp.where(has_y, jnp.where(y > 0, p2, p1), big)  # z <= pu + q s
+    q = jnp.where(has_y, -c / safe_y, 0.0)
+    k = q[..., :, None] - q[..., None, :]  # pair (i, j): k_ij s <= b_ij
+    b = pu[..., None, :] - pl[..., :, None]
+    safe_k = jnp.where(k != 0, k, 1.0)
+    upper = jnp.min(jnp.where(k > 0, b / safe_k, big), (-2, -1))
+    lower = jnp.max(jnp.where(k < 0, b / safe_k, -big), (-2, -1))
+    upper = jnp.where(jnp.any((k == 0) & (b < 0), (-2, -1)), -big, upper)
+    mid = 0.5 * (lo + hi)
+    d_lo, d_hi = _feasible_interval(jnp.where(has_y, mid, a), jnp.where(has_y, 0.0, c), lo, hi)
+    return jnp.maximum(lower, d_lo), jnp.minimum(upper, d_hi)
+
+
 def _allocate_one(airframe: Airframe, m: Array, wrench: Array, strategy: str) -> AllocationResult:
     lo = airframe.rotor_speed_min**2
     hi = airframe.rotor_speed_max**2
@@ -140,7 +166,8 @@ def _allocate_one(airframe: Airframe, m: Array, wrench: Array, strategy: str) ->
         base = minv @ (wrench * jnp.array([1.0, 0.0, 0.0, 0.0]))
         tilt_dir = minv @ (wrench * jnp.array([0.0, 1.0, 1.0, 0.0]))
         yaw_dir = minv @ e[3]
-        t_lo, t_hi = _feasible_interval(base, tilt_dir, lo, hi)
+        # largest tilt scale for which some yaw torque keeps every rotor within its limits
+        t_lo, t_hi = _tilt_interval(base, tilt_dir, yaw_dir, lo, hi)
         tilt_ok = (t_lo <= t_hi) & (t_hi >= 0.0) & (t_lo <= 1.0)
         scale = jnp.where(
             tilt_ok, jnp.clip(1.0, jnp.maximum(t_lo, 0.0), jnp.minimum(t_hi, 1.0)), 0.0
@@ -148,7 +175,12 @@ def _allocate_one(airframe: Airframe, m: Array, wrench: Array, strategy: str) ->
         base2 = base + scale * tilt_dir
         z_lo, z_hi = _feasible_interval(base2, yaw_dir, lo, hi)
         yaw_ok = z_lo <= z_hi
-        tau_z = jnp.where(yaw_ok, jnp.clip(wrench[3], z_lo, z_hi), 0.0)
+        # at the largest tilt the yaw interval is a single point; rounding may invert it
+        tau_z = jnp.where(
+            yaw_ok,
+            jnp.clip(wrench[3], z_lo, z_hi),
+            jnp.where(tilt_ok, 0.5 * (z_lo + z_hi), 0.0),
+        )
         omega_sq = base2 + tau_z * yaw_dir
         thrust_lim = ~tilt_ok
         yaw_lim = jnp.abs(tau_z - wrench[3]) > 1e-12 * (1.0 + jnp.abs(wrench[3]))

@@ -1,0 +1,35 @@
+"""Shared fixtures of the morphquad test suite."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import settings
+
+import morphquad as mq  # noqa: F401  (enables float64 before any array is built)
+
+# Small example counts keep the suite fast on two cores; deadline=None because the first
+# example of each test pays for jit compilation.
+settings.register_profile("morphquad", max_examples=25, deadline=None, derandomize=True)
+settings.load_profile("morphquad")
+
+X_DEG = np.array([45.0, 45.0, 45.0, 45.0])
+"""X shape (NOTES.md section 1)."""
+H_DEG = np.array([0.0, 90.0, 0.0, 90.0])
+"""H shape (NOTES.md section 1)."""
+
+
+@pytest.fixture(scope="session")
+def af() -> mq.Airframe:
+    """The reference vehicle (NOTES.md section 3), loaded from the default preset."""
+    return mq.load_airframe("default")
+
+
+@pytest.fixture(scope="session")
+def x_theta() -> np.ndarray:
+    return np.deg2rad(X_DEG)
+
+
+@pytest.fixture(scope="session")
+def h_theta() -> np.ndarray:
+    return np.deg2rad(H_DEG)
