@@ -450,7 +450,7 @@ et al., RA-L 2018); much smaller along the thrust axis."""
 
 
 def drag_force(
-    rel_air_velocity_b: ArrayLike, drag_coeffs: ArrayLike = DEFAULT_DRAG_COEFFS
+    rel_air_velocity_b: ArrayLike, drag_coeffs: ArrayLike | Sequence[float] = DEFAULT_DRAG_COEFFS
 ) -> Array:
     """Linear rotor-drag force ``F_b = -diag(k_x, k_y, k_z) v_rel_b``.
 
@@ -461,7 +461,7 @@ def drag_force(
     Returns:
         Drag force, body FRD, N, shape ``(..., 3)``; opposes the relative velocity on every axis.
     """
-    k = _as_float(drag_coeffs)
+    k = _as_float(jnp.asarray(drag_coeffs))
     if not isinstance(k, jax.core.Tracer) and not np.all(np.asarray(k) >= 0):
         raise ConfigError("drag_coeffs", np.asarray(k).tolist(), "coefficients >= 0 N s/m")
     return -k * _as_float(rel_air_velocity_b)
@@ -551,7 +551,9 @@ def signal_from_config(
         if not isinstance(terms, list | tuple) or not terms:
             raise ConfigError(f"{section}.terms", terms, "a non-empty list of tables", None, source)
         sig: AbstractSignal = Sum(
-            [signal_from_config(c, f"{section}.terms[{i}]", source) for i, c in enumerate(terms)]
+            tuple(
+                signal_from_config(c, f"{section}.terms[{i}]", source) for i, c in enumerate(terms)
+            )
         )
     else:
         kw = _values(cfg, section, source)

@@ -141,7 +141,7 @@ def settling_time(
         tol = jnp.abs(_f(abs_band))
     else:
         step = final - y[..., 0] if ref_change is None else _f(ref_change)
-        tol = band * jnp.abs(step)
+        tol = _f(band) * jnp.abs(step)
     tol = jnp.broadcast_to(tol, y.shape[:-1])[..., None]
     excess = jnp.abs(y - final[..., None]) - tol  # > 0 outside the band
     n = t.shape[0]

@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import abc
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import equinox as eqx
@@ -57,6 +57,14 @@ def _as_float(x: ArrayLike) -> Array:
     if not jnp.issubdtype(x.dtype, jnp.floating):
         x = x.astype(float)
     return x
+
+
+_Angles = ArrayLike | Sequence[float]
+
+
+def _deg(x: _Angles) -> Array:
+    """Degrees to radians, as a float array."""
+    return jnp.deg2rad(_as_float(jnp.asarray(x)))
 
 
 def _concrete(x: Any) -> np.ndarray | None:
@@ -148,9 +156,9 @@ class Hold(AbstractMorphSchedule):
         _check_angles("Hold.angles", self.angles)
 
     @classmethod
-    def from_deg(cls, angles_deg: ArrayLike) -> Hold:
+    def from_deg(cls, angles_deg: _Angles) -> Hold:
         """Build from angles in degrees, shape ``(4,)``."""
-        return cls(jnp.deg2rad(_as_float(angles_deg)))
+        return cls(_deg(angles_deg))
 
     def __call__(self, t: ArrayLike) -> Array:
         return self.angles + jnp.zeros_like(_as_float(t))
@@ -198,9 +206,9 @@ class LinearRamp(_Ramp):
     t1: Array = eqx.field(converter=_as_float)
 
     @classmethod
-    def from_deg(cls, start_deg: ArrayLike, end_deg: ArrayLike, t0: float, t1: float) -> LinearRamp:
+    def from_deg(cls, start_deg: _Angles, end_deg: _Angles, t0: float, t1: float) -> LinearRamp:
         """Build from angles in degrees (shape ``(4,)``) and times in s."""
-        return cls(jnp.deg2rad(_as_float(start_deg)), jnp.deg2rad(_as_float(end_deg)), t0, t1)
+        return cls(_deg(start_deg), _deg(end_deg), _as_float(t0), _as_float(t1))
 
     def __call__(self, t: ArrayLike) -> Array:
         return self.start + (self.end - self.start) * self._phase(t)
@@ -232,11 +240,9 @@ class QuinticRamp(_Ramp):
     t1: Array = eqx.field(converter=_as_float)
 
     @classmethod
-    def from_deg(
-        cls, start_deg: ArrayLike, end_deg: ArrayLike, t0: float, t1: float
-    ) -> QuinticRamp:
+    def from_deg(cls, start_deg: _Angles, end_deg: _Angles, t0: float, t1: float) -> QuinticRamp:
         """Build from angles in degrees (shape ``(4,)``) and times in s."""
-        return cls(jnp.deg2rad(_as_float(start_deg)), jnp.deg2rad(_as_float(end_deg)), t0, t1)
+        return cls(_deg(start_deg), _deg(end_deg), _as_float(t0), _as_float(t1))
 
     def __call__(self, t: ArrayLike) -> Array:
         s = self._phase(t)
@@ -270,15 +276,10 @@ class ServoStep(AbstractMorphSchedule):
 
     @classmethod
     def from_deg(
-        cls, start_deg: ArrayLike, end_deg: ArrayLike, t0: float, rate_deg_s: ArrayLike
+        cls, start_deg: _Angles, end_deg: _Angles, t0: float, rate_deg_s: _Angles
     ) -> ServoStep:
         """Build from angles in degrees (shape ``(4,)``), ``t0`` in s and a rate in deg/s."""
-        return cls(
-            jnp.deg2rad(_as_float(start_deg)),
-            jnp.deg2rad(_as_float(end_deg)),
-            t0,
-            jnp.deg2rad(_as_float(rate_deg_s)),
-        )
+        return cls(_deg(start_deg), _deg(end_deg), _as_float(t0), _deg(rate_deg_s))
 
     def duration(self) -> Array:
         """Time each arm takes to reach its end angle, s, shape ``(4,)``."""
