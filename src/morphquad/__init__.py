@@ -35,6 +35,9 @@ from .errors import (  # noqa: E402
     ObserverDesignError,
 )
 from .plant import PlantInput, PlantOptions, PlantState, dynamics, rk4_step  # noqa: E402
+from .results import SimResult, load_result  # noqa: E402
+from .scenario import list_scenarios, load_scenario  # noqa: E402
+from .sim import Scenario, simulate  # noqa: E402
 
 __version__ = "0.1.0"
 
@@ -50,6 +53,8 @@ __all__ = [
     "PlantInput",
     "PlantOptions",
     "PlantState",
+    "Scenario",
+    "SimResult",
     "airframe_from_dict",
     "allocate",
     "dynamics",
@@ -58,8 +63,12 @@ __all__ = [
     "inertia_rate",
     "internal_angular_momentum",
     "list_airframes",
+    "list_scenarios",
     "load_airframe",
+    "load_result",
+    "load_scenario",
     "mass_properties",
     "rk4_step",
     "rotor_positions",
+    "simulate",
 ]
