@@ -350,3 +350,16 @@ def test_errors_are_morphquad_errors_with_source(tmp_path: Path) -> None:
     p.write_text('duration = 1.0\n[controller]\nattitude = "pid"\n')
     with pytest.raises(MorphquadError, match=r"controller\.attitude in .*bad\.toml"):
         load_scenario(p)
+
+
+def test_reference_doc_full_example_is_valid(tmp_path: Path) -> None:
+    # docs/scenario-reference.md's full example must stay a valid scenario with every key
+    doc = Path(__file__).parents[1] / "docs" / "scenario-reference.md"
+    if not doc.is_file():
+        pytest.skip("docs not present in this checkout")
+    text = doc.read_text()
+    block = text.split("```toml\n", 1)[1].split("```", 1)[0]
+    p = tmp_path / "example.toml"
+    p.write_text(block)
+    sc = check_scenario(p)
+    assert sc.name == "example" and len(sc.controller.monitors) == 1
