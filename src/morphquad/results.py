@@ -13,6 +13,7 @@ import json
 from pathlib import Path
 from typing import Any
 
+import equinox as eqx
 import numpy as np
 
 from .errors import ConfigError, ExitStatus
@@ -91,8 +92,10 @@ class SimResult:
         t = np.arange(n) * scenario.dt
         ctrl = scenario.controller
         meta = {
-            "attitude_controller": ctrl.attitude,
-            "observer": dataclasses.asdict(ctrl.observer),
+            "attitude_controller": ctrl.attitude if isinstance(ctrl.attitude, str) else "custom",
+            "observer": type(ctrl.observer).__name__
+            if isinstance(ctrl.observer, eqx.Module)
+            else dataclasses.asdict(ctrl.observer),
             "monitors": [
                 m.kind if m.kind != "gpi" else f"gpi{m.extended_states}" for m in ctrl.monitors
             ],
