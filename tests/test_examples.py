@@ -1,0 +1,42 @@
+"""The examples run (with a short duration) and show what they claim."""
+
+from __future__ import annotations
+
+import importlib.util
+import sys
+from pathlib import Path
+
+import pytest
+
+EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
+
+
+def _load(name: str):
+    spec = importlib.util.spec_from_file_location(f"example_{name}", EXAMPLES / f"{name}.py")
+    assert spec is not None and spec.loader is not None
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = mod  # dataclasses/equinox look the module up while building classes
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_custom_controller(capsys):
+    out = _load("custom_controller").main(duration=2.0)
+    # PD leaves d / Kp = 0.02 rad under the 2 rad/s^2 step; the PID's integral removes it (its
+    # slow mode of s^3 + 20 s^2 + 100 s + 200 leaves about a quarter after 1.8 s, measured 0.23)
+    assert out["pd"] == pytest.approx(0.02, rel=0.1)
+    assert out["pid"] < 0.3 * out["pd"]
+    assert "pid" in capsys.readouterr().out
+
+
+def test_custom_observer():
+    out = _load("custom_observer").main(duration=1.5)
+    assert all(v < 1e-2 for v in out.values())  # both observers hold the position (m)
+
+
+def test_first_study(capsys):
+    rows = _load("first_study").main(duration=2.5)
+    assert all(r["status"] == "SUCCESS" for r in rows.values())
+    gpi, pd = rows["GPI (m=4)"], rows["PD"]
+    assert pd["max_horizontal_m"] > 10 * gpi["max_horizontal_m"]
+    assert "ESO (m=1)" in capsys.readouterr().out
