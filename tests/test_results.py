@@ -41,11 +41,6 @@ def test_save_load_round_trip(short_run, tmp_path):
         np.testing.assert_array_equal(back[name], arr, err_msg=name)  # netCDF float64 is lossless
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="results.load_result casts every unit-'1' variable to bool, but tilt_scale is a float "
-    "factor in [0, 1] (bug reported, results.py is not ours to edit)",
-)
 def test_round_trip_keeps_tilt_scale(short_run, tmp_path):
     back = load_result(short_run.save(tmp_path / "run.nc"))
     assert back["tilt_scale"].dtype == short_run["tilt_scale"].dtype

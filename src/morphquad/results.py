@@ -130,8 +130,10 @@ class SimResult:
         for name, arr in self.data.items():
             unit, desc, labels = _describe(name, monitors)
             arr = np.asarray(arr)
+            attrs_var = {"units": unit, "description": desc}
             if arr.dtype == bool:
                 arr = arr.astype(np.int8)
+                attrs_var["flag"] = "bool"
             dims: list[str] = ["time"]
             for axis, size in enumerate(arr.shape[1:]):
                 if labels is not None and axis == 0 and size == len(labels):
@@ -140,7 +142,7 @@ class SimResult:
                 else:
                     dim = f"{name}_dim{axis}"
                 dims.append(dim)
-            data_vars[name] = (dims, arr, {"units": unit, "description": desc})
+            data_vars[name] = (dims, arr, attrs_var)
         attrs = {
             "scenario": self.scenario,
             "status": self.status.name,
@@ -193,7 +195,7 @@ def load_result(path: str | Path) -> SimResult:
         data = {}
         for name in ds.data_vars:
             arr = ds[name].values
-            if VARIABLES.get(str(name), ("", "", None))[0] == "1":
+            if ds[name].attrs.get("flag") == "bool":
                 arr = arr.astype(bool)
             data[str(name)] = arr
         t = ds["time"].values
