@@ -38,6 +38,7 @@ from .plant import PlantInput, PlantOptions, PlantState, dynamics, rk4_step  # n
 from .results import SimResult, load_result  # noqa: E402
 from .scenario import list_scenarios, load_scenario  # noqa: E402
 from .sim import Scenario, simulate  # noqa: E402
+from .montecarlo import BatchResult, scenario_for_run, simulate_batch  # noqa: E402
 
 __version__ = "0.1.0"
 
@@ -71,4 +72,7 @@ __all__ = [
     "rk4_step",
     "rotor_positions",
     "simulate",
+    "simulate_batch",
+    "scenario_for_run",
+    "BatchResult",
 ]

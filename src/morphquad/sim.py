@@ -18,6 +18,7 @@ truncated there (no traceback).
 
 from __future__ import annotations
 
+import abc
 import dataclasses
 from collections.abc import Callable
 from typing import Any, Literal
@@ -381,7 +382,9 @@ def run_model(
         model: the :class:`SimModel`.
         key: ``jax.random`` key of the sensor noise and turbulence.
         reducer: if given, each sample's log is passed through it before stacking (summary
-            studies keep only what they need).
+            studies keep only what they need). An :class:`AbstractAccumulator` instead folds
+            the samples of the live part of the run into its state inside the scan (constant
+            memory); ``log`` is then its final state.
 
     Returns:
         ``(log, status, step_end)``: the per-sample log (arrays with leading time axis),
@@ -408,7 +411,7 @@ def run_model(
         step_end=jnp.asarray(model.n_steps),
     )
 
-    def body(carry: _Carry, k: Array) -> tuple[_Carry, Any]:
+    def sample(carry: _Carry, k: Array) -> tuple[_Carry, dict[str, Array], Array]:
         t = k * dt
         s = carry.plant
         meas = _measure(s, model.noise, jax.random.fold_in(k_noise, k + 1))
@@ -490,10 +493,47 @@ def run_model(
             status=status,
             step_end=jnp.where(ended_now, k + 1, carry.step_end),
         )
+        return new_carry, log, alive
+
+    if isinstance(reducer, AbstractAccumulator):
+        acc_reducer = reducer
+
+        # The accumulator rides in the scan carry; the samples are never stacked.
+        def acc_body(c: tuple[_Carry, Any], k: Array) -> tuple[tuple[_Carry, Any], None]:
+            new_carry, log, alive = sample(c[0], k)
+            return (new_carry, acc_reducer.update(c[1], log, alive)), None
+
+        (final, acc_final), _ = jax.lax.scan(
+            acc_body, (carry0, acc_reducer.init(model)), jnp.arange(model.n_steps)
+        )
+        return acc_final, final.status, final.step_end
+
+    def body(carry: _Carry, k: Array) -> tuple[_Carry, Any]:
+        new_carry, log, _ = sample(carry, k)
         return new_carry, (log if reducer is None else reducer(log))
 
     final, logs = jax.lax.scan(body, carry0, jnp.arange(model.n_steps))
     return logs, final.status, final.step_end
+
+
+class AbstractAccumulator(eqx.Module):
+    """A reducer of :func:`run_model` that keeps a constant-size state instead of a time series.
+
+    Rules:
+
+    1. ``init(model)`` returns the initial state (a pytree of arrays).
+    2. ``update(state, log, alive)`` folds one sample's log (the dict :func:`run_model` logs)
+       into the state; ``alive`` is False for the samples after the run ended (ignore them).
+    3. Both are pure and jit/vmap-able.
+    """
+
+    @abc.abstractmethod
+    def init(self, model: SimModel) -> Any:
+        """Initial accumulator state."""
+
+    @abc.abstractmethod
+    def update(self, state: Any, log: dict[str, Array], alive: Array) -> Any:
+        """Fold one sample into the state."""
 
 
 _run_jit = eqx.filter_jit(run_model)
