@@ -326,3 +326,44 @@ def test_plant_input_zeros_and_wrench(af, x_theta):
     s = initial_state(af, x_theta, rotor_speed=w)
     # exact: hover wrench [m g, 0, 0, 0]
     np.testing.assert_allclose(np.asarray(mq.plant.wrench(af, s)), [0.54 * G, 0, 0, 0], atol=1e-14)
+
+
+# ---------------------------------------------------------------------------------------------
+# Actuator models (morphquad.actuators)
+
+
+def test_servo_rate_limits_and_no_overshoot(af):
+    from morphquad.actuators import servo_rate
+
+    deg = np.deg2rad
+    rmax = deg(45.0)  # NOTES.md section 3: 45 deg/s
+    theta = jnp.asarray(deg([10.0, 80.0, 45.0, 89.0]))
+    cmd = jnp.asarray(deg([80.0, 10.0, 45.02, 120.0]))
+    # dt = 1 ms: far commands move at the rate limit; 0.02 deg away is reached in one sample
+    r = np.asarray(servo_rate(af, theta, cmd, 1e-3))
+    np.testing.assert_allclose(r[:2], [rmax, -rmax], rtol=1e-14)
+    np.testing.assert_allclose(r[2], deg(0.02) / 1e-3, rtol=1e-9)  # exact, up to deg rounding
+    np.testing.assert_allclose(r[3], rmax, rtol=1e-14)  # command above the 90 deg limit
+    # dt = 0.1 s: 1 deg to the limit at 10 deg/s lands exactly on 90 deg, never beyond
+    r = np.asarray(servo_rate(af, theta, cmd, 0.1))
+    np.testing.assert_allclose(theta[3] + 0.1 * r[3], deg(90.0), rtol=1e-14)
+
+
+def test_servo_first_order_lag(af):
+    from morphquad.actuators import servo_rate
+
+    lagged = af.with_options(servo_time_constant=jnp.asarray(0.2, jnp.float64))
+    theta = jnp.asarray(np.deg2rad([40.0] * 4))
+    cmd = jnp.asarray(np.deg2rad([41.0, 39.0, 80.0, 0.0]))
+    r = np.asarray(servo_rate(lagged, theta, cmd, 1e-3))
+    # (cmd - theta) / tau_s = +-5 deg/s for the small steps; the large ones hit 45 deg/s
+    np.testing.assert_allclose(r, np.deg2rad([5.0, -5.0, 45.0, -45.0]), rtol=1e-12)
+
+
+def test_rotor_thrust_and_clip(af):
+    from morphquad.actuators import clip_rotor_speed, rotor_thrusts
+
+    w = jnp.array([-10.0, 1000.0, 2900.0, 3500.0])
+    np.testing.assert_allclose(np.asarray(clip_rotor_speed(af, w)), [0.0, 1000.0, 2900.0, 2900.0])
+    # f_i = c_t eta_i w_i^2
+    np.testing.assert_allclose(np.asarray(rotor_thrusts(af, w))[1], 9.0e-7 * 1e6, rtol=1e-15)
