@@ -194,7 +194,7 @@ def test_folding_one_arm_breaks_symmetry(af):
     # product of inertia, -I_rod sum(ux uy) over the arms (headings 0, 45, 135, -135 deg) = -I/2
     np.testing.assert_allclose(j_diag[0, 1], -I_ROD / 2, rtol=1e-12)
     assert abs(j_full[0, 1]) > 10 * abs(j_diag[0, 1])
-    # both share the diagonal? No: the diagonal entries agree exactly (same |d|^2 - d_k^2)
+    # the diagonal entries agree: both keep the diagonal of the Steiner term, |d|^2 - d_k^2
     np.testing.assert_allclose(np.diag(j_full), np.diag(j_diag), rtol=1e-14)
 
 

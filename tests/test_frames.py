@@ -115,7 +115,7 @@ def test_euler_rate_matrix_matches_finite_difference(e, omega):
     fd = (euler_of(r0 @ expm(_hat(omega) * h)) - euler_of(r0 @ expm(-_hat(omega) * h))) / (2 * h)
     expected = np.asarray(frames.euler_rate_matrix(e)) @ omega
     # atol 1e-6: truncation O(h^2 |omega|^3) ~ 1e-10 plus rounding eps / h ~ 1e-10, amplified by
-    # 1/cos(pitch) <= 2.8 and the angle wrap-free range
+    # 1/cos(pitch) <= 2.8; |yaw|, |roll| <= 3 keep the h-step away from the +-pi wrap
     np.testing.assert_allclose(fd, expected, atol=1e-6)
 
 
