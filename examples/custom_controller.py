@@ -2,8 +2,8 @@
 
 A user-written PID with integral action (``u = (-Kp e - Ki int e - Kd e' + x_d'') / b``) subclasses
 :class:`morphquad.controllers.AbstractChannelController`; it replaces the three attitude channels of
-the model built from a :class:`morphquad.sim.Scenario` (``equinox.tree_at``), which is then run with
-:func:`morphquad.sim.run_model`. The integral removes the steady error of the PD baseline under a
+the cascade by passing three instances as ``ControllerConfig(attitude=(...))``, then
+:func:`morphquad.simulate` runs it like any scenario. The integral removes the steady error of the PD baseline under a
 constant roll disturbance (2 rad/s^2 here), which the plain PD leaves at d / Kp.
 
 Run: ``python examples/custom_controller.py``.
@@ -21,8 +21,7 @@ from morphquad.controllers import AbstractChannelController, ChannelRef
 from morphquad.disturbances import ChannelDisturbance, Step
 from morphquad.frames import wrap_angle
 from morphquad.observers import Estimate
-from morphquad.results import SimResult
-from morphquad.sim import ControllerConfig, Scenario, build_model, run_model
+from morphquad.sim import ControllerConfig, Scenario, simulate
 
 
 class PIDState(eqx.Module):
@@ -60,15 +59,6 @@ class PIDChannel(AbstractChannelController):
         return Estimate(x1=state.y, x2=state.y_rate, f=jnp.zeros_like(state.y))
 
 
-def run(scenario: Scenario, attitude=None) -> SimResult:
-    """Simulate ``scenario``, optionally with the attitude channels replaced by ``attitude``."""
-    model = build_model(scenario)
-    if attitude is not None:
-        model = eqx.tree_at(lambda m: m.controller.attitude, model, tuple(attitude))
-    logs, status, end = eqx.filter_jit(run_model)(model, jax.random.PRNGKey(scenario.seed))
-    return SimResult.from_logs(scenario, jax.device_get(logs), int(status), int(end), model)
-
-
 def main(duration: float = 3.0) -> dict[str, float]:
     scenario = Scenario(
         name="constant-roll-disturbance",
@@ -78,8 +68,10 @@ def main(duration: float = 3.0) -> dict[str, float]:
     )
     pid = (PIDChannel(), PIDChannel(), PIDChannel(angle=True))
     out = {}
-    for name, att in (("pd", None), ("pid", pid)):
-        r = run(scenario, att)
+    for name, att in (("pd", "pd"), ("pid", pid)):
+        # the user's channels go straight into the controller settings: no library change
+        sc = scenario.replace(controller=ControllerConfig(attitude=att))
+        r = simulate(sc)
         roll_err = r["euler"][:, 0] - r["attitude_sp"][:, 0]
         out[name] = float(np.abs(roll_err[-1]))
         print(f"{name:4s} status {r.status.name:8s} final roll error {out[name]:.3e} rad")

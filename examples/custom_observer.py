@@ -3,8 +3,8 @@
 ``PlacedESO`` subclasses :class:`morphquad.observers.AbstractObserver`: an extended state observer
 with two extended states (f, f') whose discrete poles are placed individually with
 ``scipy.signal.place_poles`` on the exact zero-order-hold model (a current observer, like the
-library's zoh GPI), instead of the binomial ``(s + w0)^4``. It is used in
-:class:`morphquad.controllers.ADRCChannel` on roll, pitch and yaw and compared with the built-in GPI.
+library's zoh GPI), instead of the binomial ``(s + w0)^4``. It is passed as ``ControllerConfig(observer=PlacedESO())``, so the ADRC
+channels on roll, pitch and yaw use it, and compared with the built-in GPI.
 
 Run: ``python examples/custom_observer.py``.
 """
@@ -19,11 +19,9 @@ import scipy.linalg
 import scipy.signal
 
 import morphquad  # noqa: F401  (enables float64)
-from morphquad.controllers import ADRCChannel
 from morphquad.disturbances import ChannelDisturbance, Sine
 from morphquad.observers import AbstractObserver, Estimate
-from morphquad.results import SimResult
-from morphquad.sim import Scenario, build_model, run_model
+from morphquad.sim import ControllerConfig, ObserverConfig, Scenario, simulate
 
 
 class PlacedESO(AbstractObserver):
@@ -64,22 +62,14 @@ class PlacedESO(AbstractObserver):
         return Estimate(x1=state[0], x2=state[1], f=state[2])
 
 
-def run(scenario: Scenario, observer=None) -> SimResult:
-    model = build_model(scenario)
-    if observer is not None:
-        att = tuple(ADRCChannel(observer, 100.0, 20.0, angle=(i == 2)) for i in range(3))
-        model = eqx.tree_at(lambda m: m.controller.attitude, model, att)
-    logs, status, end = eqx.filter_jit(run_model)(model, jax.random.PRNGKey(scenario.seed))
-    return SimResult.from_logs(scenario, jax.device_get(logs), int(status), int(end), model)
-
-
 def main(duration: float = 3.0) -> dict[str, float]:
     scenario = Scenario(
         name="roll-sine", duration=duration, disturbance=ChannelDisturbance(roll=Sine(8.0, 2.0))
     )
     out = {}
-    for name, obs in (("gpi (built-in)", None), ("placed ESO", PlacedESO())):
-        r = run(scenario, obs)
+    for name, obs in (("gpi (built-in)", ObserverConfig()), ("placed ESO", PlacedESO())):
+        # the user's observer goes straight into the controller settings: no library change
+        r = simulate(scenario.replace(controller=ControllerConfig(observer=obs)))
         est_err = r["f_true"][:, 0] + r["d_ext"][:, 0] - r["est_f"][:, 0]
         k = len(r.t) // 3
         out[name] = float(np.max(np.abs(r["pos_w"][:, 1])))
