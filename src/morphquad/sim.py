@@ -34,6 +34,7 @@ from .actuators import clip_rotor_speed, servo_rate
 from .airframe import Airframe, mass_properties
 from .allocation import effectiveness_matrix
 from .controllers import (
+    AbstractChannelController,
     ADRCChannel,
     CascadeController,
     Measurement,
@@ -114,13 +115,18 @@ class ControllerConfig:
             ``"signed"`` or ``"paper"`` (C11).
         monitors: passive observers run on every attitude channel beside the controller's, fed
             the same measurements and applied inputs (e.g. an ESO to compare with the GPI).
+
+    Plugging in your own components: ``attitude`` (or ``position``) may be a tuple of three
+    :class:`~morphquad.controllers.AbstractChannelController` instances (roll, pitch, yaw; or
+    x, y, z), and ``observer`` may be any :class:`~morphquad.observers.AbstractObserver`
+    instance used by the ADRC channels (see ``examples/``).
     """
 
-    attitude: Literal["adrc", "pd"] = "adrc"
-    observer: ObserverConfig = ObserverConfig()
+    attitude: Literal["adrc", "pd"] | tuple[AbstractChannelController, ...] = "adrc"
+    observer: ObserverConfig | AbstractObserver = ObserverConfig()
     kp: float = 100.0
     kd: float = 20.0
-    position: Literal["pd", "adrc"] = "pd"
+    position: Literal["pd", "adrc"] | tuple[AbstractChannelController, ...] = "pd"
     position_kp: float = 4.0
     position_kd: float = 4.0
     position_observer: ObserverConfig = ObserverConfig(kind="eso", bandwidth=10.0)
@@ -135,19 +141,22 @@ class ControllerConfig:
     def build(self, airframe: Airframe, dt: float) -> CascadeController:
         """The cascade controller for ``airframe`` and sample time ``dt`` (s)."""
 
-        def channel(kind: str, kp: float, kd: float, obs: ObserverConfig, angle: bool) -> Any:
+        def channel(kind: Any, kp: float, kd: float, obs: Any, angle: bool, i: int) -> Any:
+            if isinstance(kind, tuple | list):  # the user's own channel controllers
+                return kind[i]
             if kind == "pd":
                 return PDChannel(kp, kd, angle=angle)
-            return ADRCChannel(obs.build(dt), kp, kd, rate_source=self.rate_source, angle=angle)
+            observer = obs if isinstance(obs, AbstractObserver) else obs.build(dt)
+            return ADRCChannel(observer, kp, kd, rate_source=self.rate_source, angle=angle)
 
         att = tuple(
-            channel(self.attitude, self.kp, self.kd, self.observer, i == 2) for i in range(3)
+            channel(self.attitude, self.kp, self.kd, self.observer, i == 2, i) for i in range(3)
         )
         pos = tuple(
             channel(
-                self.position, self.position_kp, self.position_kd, self.position_observer, False
+                self.position, self.position_kp, self.position_kd, self.position_observer, False, i
             )
-            for _ in range(3)
+            for i in range(3)
         )
         return CascadeController(
             airframe=airframe,
