@@ -2,12 +2,17 @@
 
 from __future__ import annotations
 
+import argparse
+import json
 from pathlib import Path
 
 import numpy as np
+import pytest
 
+import morphquad.reproduce as reproduce_mod
 from morphquad.errors import ExitStatus
 from morphquad.plotting import plot_run
+from morphquad.reproduce import CLAIMS, OSC_LIMIT, Report, main, reproduce
 from morphquad.results import SimResult
 
 
@@ -30,3 +35,111 @@ def test_plot_run_writes_png_and_svg(tmp_path: Path) -> None:
     assert {p.suffix for p in paths} == {".png", ".svg"}
     for p in paths:
         assert p.is_file() and p.stat().st_size > 1000
+
+
+# --------------------------------------------------------------------------------------------
+# morphquad reproduce, quick mode: every scenario and variant, shortened runs (one call shared)
+
+FIGURES = (
+    "fig2-shapes",
+    "fig3-arm-angles",
+    "fig4-internal",
+    "fig5-external",
+    "fig6-case1",
+    "fig7-case2",
+    "fig8-case3",
+)
+
+
+@pytest.fixture(scope="module")
+def rep(tmp_path_factory: pytest.TempPathFactory) -> Report:
+    return reproduce(tmp_path_factory.mktemp("reproduce"), progress=False, quick=True)
+
+
+def test_every_figure_and_report_written(rep: Report) -> None:
+    for stem in FIGURES:
+        for ext in (".png", ".svg"):
+            p = rep.out_dir / f"{stem}{ext}"
+            assert p.is_file() and p.stat().st_size > 2000, p
+    assert (rep.out_dir / "report.md").is_file()
+    data = json.loads((rep.out_dir / "report.json").read_text())
+    assert {c["id"] for c in data["claims"]} == set(CLAIMS)
+    for c in data["claims"]:
+        assert c["verdict"] in ("holds", "holds with conditions", "fails")
+        assert c["measured"] and any(ch.isdigit() for ch in c["measured"])
+    md = (rep.out_dir / "report.md").read_text()
+    for c in data["claims"]:
+        assert c["verdict"] in md
+
+
+def test_every_run_and_variant_ran(rep: Report) -> None:
+    labels = [r["label"] for r in rep.runs]
+    for name in ("morph", "internal", "external", "case1", "case2", "case3"):
+        assert any(lab.startswith(f"paper-{name} GPI") for lab in labels)
+    for case in (1, 2, 3):
+        assert f"paper-case{case} PD" in labels
+    ids = {v["id"] for v in rep.variants}
+    assert {"C1", "C9", "Euler", "C13", "C6", "C5", "C11", "C12", "C8", "C14"} <= ids
+    for v in rep.variants:
+        assert v["key"] and v["status"] in {s.name for s in ExitStatus}
+
+
+def test_verdicts_agree_with_the_numbers(rep: Report) -> None:
+    est = rep.estimation
+    # (1) GPI vs ESO: verdict follows RMS error, lag and the step rise time
+    c = rep.claim("gpi_faster_more_accurate")
+    rows = [m for fig in ("internal", "external") for m in est[fig].values()]
+    better = all(m["gpi"]["rms_error"] < m["eso"]["rms_error"] for m in rows)
+    faster = all(m["gpi"]["lag_s"] <= m["eso"]["lag_s"] for m in rows)
+    rise = est["steps"]["gpi"]["rise_time_s"] < est["steps"]["eso"]["rise_time_s"]
+    assert (c["verdict"] != "fails") == (better and faster and rise)
+    # the conditions are stated with numbers: step overshoot about 3/4 (NOTES.md sec. 5), noise gain
+    assert 0.5 < est["steps"]["gpi"]["overshoot"] < 1.0
+    assert est["steps"]["eso"]["overshoot"] < est["steps"]["gpi"]["overshoot"]
+    assert est["noise"]["noise_gain_ratio"] > 3.0
+    assert c["verdict"] == "holds with conditions"
+    assert any("overshoot" in s for s in c["conditions"])
+    assert any("noise" in s for s in c["conditions"])
+    # (2) internal lag
+    c = rep.claim("internal_delay_le_0.2s")
+    lags = [m["gpi"]["lag_s"] for m in est["internal"].values()]
+    assert (c["verdict"] == "holds") == (max(lags) <= 0.2)
+    # (3) PD+GPI without oscillation after 3 s, PD oscillating (> 10x), every case
+    c = rep.claim("pd_gpi_no_oscillation_3s")
+    steady, ratio = [], []
+    for m in rep.position.values():
+        g, p = m["pd_gpi"]["oscillation_after_3s"], m["pd"]["oscillation_after_3s"]
+        steady.append(g < OSC_LIMIT)
+        ratio.append(p > 10 * g and p >= OSC_LIMIT)
+    assert (c["verdict"] == "holds") == (all(steady) and all(ratio))
+    assert (c["verdict"] != "fails") == all(ratio)
+    # measured: PD oscillates > 10x PD+GPI in every case (Cases 1 and 2 also under 5 mm)
+    assert all(ratio) and steady[0] and steady[1]
+
+
+def test_paper_variants_measured(rep: Report) -> None:
+    v = {row["id"]: row for row in rep.variants}
+    # C1: refused by default, with the unstable root reported
+    assert v["C1"]["design"]["refused"]
+    assert v["C1"]["design"]["max_real_part"] > 0
+    # C9: b = 1/Jyy on yaw makes the yaw error grow (X shape) while the default decays
+    assert v["C9"]["yaw_growth_rate_1_s"] > 0 > v["C9"]["default_yaw_growth_rate_1_s"]
+
+
+def test_main_prints_summary(
+    rep: Report, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # main() only forwards the CLI arguments and prints the verdicts: reuse the quick report
+    seen = {}
+
+    def fake(out_dir, progress=True, quick=False):
+        seen.update(out_dir=out_dir, progress=progress, quick=quick)
+        return rep
+
+    monkeypatch.setattr(reproduce_mod, "reproduce", fake)
+    args = argparse.Namespace(out="somewhere", no_progress=True)
+    assert main(args) == 0
+    assert seen == {"out_dir": "somewhere", "progress": False, "quick": False}
+    out = capsys.readouterr().out
+    for cid in CLAIMS:
+        assert cid in out

@@ -62,6 +62,14 @@ def save_figure(fig: Any, out_dir: str | Path, stem: str) -> list[Path]:
     return paths
 
 
+def _min_span(ax: Any, span: float) -> None:
+    """Widen the y range to at least ``span`` so that round-off does not look like motion."""
+    lo, hi = ax.get_ylim()
+    if hi - lo < span:
+        mid = 0.5 * (lo + hi)
+        ax.set_ylim(mid - 0.5 * span, mid + 0.5 * span)
+
+
 def _status_note(ax: Any, result: Any) -> None:
     if not getattr(result, "ok", True):
         ax.text(
@@ -252,6 +260,7 @@ def plot_estimation(
             ax.set_ylabel(f"{name} ({sym}) channel\n(rad/s^2)")
             ax.set_title(f"{name} channel" + (" (zoom)" if col == 1 else ""))
             ax.grid(True, alpha=0.3)
+            _min_span(ax, 0.2)
             if row == len(channels) - 1:
                 ax.set_xlabel("time (s)")
             if row == 0 and col == 0:
@@ -288,6 +297,7 @@ def plot_position(
         ax.plot(t_pd, pos_pd[:, i], **STYLE["eso"], label="PD")
         ax.set_ylabel(f"{_XYZ[i]} (m)" + (", NED (down)" if i == 2 else ""))
         ax.grid(True, alpha=0.3)
+        _min_span(ax, 0.02)
         if i == 0:
             ax.legend(loc="best", ncol=3)
     if pd_status:
