@@ -76,7 +76,58 @@ def normalized_determinant(airframe: Airframe, matrix: ArrayLike) -> Array:
     """
     m = jnp.asarray(matrix)
     scale = airframe.thrust_coefficient**3 * airframe.torque_coefficient * (2 * airframe.span) ** 2
-    return jnp.abs(jnp.linalg.det(m)) / scale
+    det = _det_inv4(m)[0] if m.shape[-2:] == (4, 4) else jnp.linalg.det(m)
+    return jnp.abs(det) / scale
+
+
+def _det_inv4(m: Array) -> tuple[Array, Array]:
+    """Determinant and inverse of 4x4 matrices (..., 4, 4) in closed form (2x2 minors).
+
+    Much cheaper than LU (a LAPACK call per matrix) on CPU for a single small matrix; the
+    inverse is ``inf``/``nan`` for a singular matrix (callers guard that case).
+    """
+    a = [[m[..., i, j] for j in range(4)] for i in range(4)]
+    s0 = a[0][0] * a[1][1] - a[1][0] * a[0][1]
+    s1 = a[0][0] * a[1][2] - a[1][0] * a[0][2]
+    s2 = a[0][0] * a[1][3] - a[1][0] * a[0][3]
+    s3 = a[0][1] * a[1][2] - a[1][1] * a[0][2]
+    s4 = a[0][1] * a[1][3] - a[1][1] * a[0][3]
+    s5 = a[0][2] * a[1][3] - a[1][2] * a[0][3]
+    c5 = a[2][2] * a[3][3] - a[3][2] * a[2][3]
+    c4 = a[2][1] * a[3][3] - a[3][1] * a[2][3]
+    c3 = a[2][1] * a[3][2] - a[3][1] * a[2][2]
+    c2 = a[2][0] * a[3][3] - a[3][0] * a[2][3]
+    c1 = a[2][0] * a[3][2] - a[3][0] * a[2][2]
+    c0 = a[2][0] * a[3][1] - a[3][0] * a[2][1]
+    det = s0 * c5 - s1 * c4 + s2 * c3 + s3 * c2 - s4 * c1 + s5 * c0
+    adj = [
+        [
+            a[1][1] * c5 - a[1][2] * c4 + a[1][3] * c3,
+            -a[0][1] * c5 + a[0][2] * c4 - a[0][3] * c3,
+            a[3][1] * s5 - a[3][2] * s4 + a[3][3] * s3,
+            -a[2][1] * s5 + a[2][2] * s4 - a[2][3] * s3,
+        ],
+        [
+            -a[1][0] * c5 + a[1][2] * c2 - a[1][3] * c1,
+            a[0][0] * c5 - a[0][2] * c2 + a[0][3] * c1,
+            -a[3][0] * s5 + a[3][2] * s2 - a[3][3] * s1,
+            a[2][0] * s5 - a[2][2] * s2 + a[2][3] * s1,
+        ],
+        [
+            a[1][0] * c4 - a[1][1] * c2 + a[1][3] * c0,
+            -a[0][0] * c4 + a[0][1] * c2 - a[0][3] * c0,
+            a[3][0] * s4 - a[3][1] * s2 + a[3][3] * s0,
+            -a[2][0] * s4 + a[2][1] * s2 - a[2][3] * s0,
+        ],
+        [
+            -a[1][0] * c3 + a[1][1] * c1 - a[1][2] * c0,
+            a[0][0] * c3 - a[0][1] * c1 + a[0][2] * c0,
+            -a[3][0] * s3 + a[3][1] * s1 - a[3][2] * s0,
+            a[2][0] * s3 - a[2][1] * s1 + a[2][2] * s0,
+        ],
+    ]
+    inv = jnp.stack([jnp.stack(row, -1) for row in adj], -2) / det[..., None, None]
+    return det, inv
 
 
 class AllocationResult(eqx.Module):
@@ -153,7 +204,7 @@ def _allocate_one(airframe: Airframe, m: Array, wrench: Array, strategy: str) ->
     det_ratio = normalized_determinant(airframe, m)
     singular = det_ratio < SINGULAR_TOL
     m_safe = jnp.where(singular, jnp.eye(4, dtype=m.dtype), m)
-    minv = jnp.linalg.inv(m_safe)
+    minv = _det_inv4(m_safe)[1]
     e = jnp.eye(4, dtype=m.dtype)
     if strategy == "unbounded":
         omega_sq = jnp.maximum(minv @ wrench, 0.0)

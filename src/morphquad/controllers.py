@@ -318,10 +318,18 @@ class CascadeController(eqx.Module):
     def input_gains(self, arm_angle: Array) -> Array:
         """Input gain ``b`` of roll, pitch, yaw (1/(kg m^2)) at the given arm angles."""
         j = mass_properties(self.airframe, arm_angle).inertia
-        jinv = jnp.linalg.inv(j)
         if self.b_mode == "paper":
             return jnp.full((3,), 1.0 / j[1, 1])
-        return jnp.diagonal(jinv)
+        # diagonal of J^-1 from the cofactors (closed form: no LU for a 3x3)
+        cof = jnp.stack(
+            [
+                j[1, 1] * j[2, 2] - j[1, 2] * j[2, 1],
+                j[0, 0] * j[2, 2] - j[0, 2] * j[2, 0],
+                j[0, 0] * j[1, 1] - j[0, 1] * j[1, 0],
+            ]
+        )
+        det = jnp.dot(j[0], jnp.cross(j[1], j[2]))
+        return cof / det
 
     def init(self, meas: Measurement, rotor_speed: Array) -> CascadeState:
         """Controller state from the first measurement and the current rotor speeds (rad/s)."""

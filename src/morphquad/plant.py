@@ -37,7 +37,7 @@ import jax.numpy as jnp
 from jax import Array
 
 from .actuators import rotor_speed_derivative
-from .airframe import Airframe, inertia_rate, internal_angular_momentum, mass_properties
+from .airframe import Airframe, internal_angular_momentum, mass_properties
 from .allocation import effectiveness_matrix
 from .frames import (
     euler_from_quat,
@@ -141,7 +141,11 @@ def dynamics(
 ) -> PlantState:
     """Time derivative of the plant state (a :class:`PlantState` of derivatives)."""
     theta, rate = state.arm_angle, inp.arm_rate
-    mp = mass_properties(airframe, theta)
+    if options.inertia_rate:
+        # one forward-mode pass gives the mass properties and dJ/dt (= inertia_rate) together
+        mp, dmp = jax.jvp(lambda a: mass_properties(airframe, a), (theta,), (rate,))
+    else:
+        mp = mass_properties(airframe, theta)
     j = mp.inertia
     w = state.omega_b
     rot = quat_to_rotmat(state.quat_wb)
@@ -152,14 +156,14 @@ def dynamics(
     h = j @ w
     rhs = wr[1:] + inp.torque_b + j @ (euler_rate_matrix_inv(euler) @ inp.channel_accel)
     if options.inertia_rate:
-        rhs = rhs - inertia_rate(airframe, theta, rate) @ w
+        rhs = rhs - dmp.inertia @ w
     if options.internal_momentum:
         h_a, dh_a = jax.jvp(
             lambda a: internal_angular_momentum(airframe, a, rate), (theta,), (rate,)
         )
         h = h + h_a
         rhs = rhs - dh_a
-    w_dot = jnp.linalg.solve(j, rhs - jnp.cross(w, h))
+    w_dot = _solve3(j, rhs - jnp.cross(w, h))
     return PlantState(
         pos_w=state.vel_w,
         vel_w=acc,
@@ -168,6 +172,15 @@ def dynamics(
         rotor_speed=rotor_speed_derivative(airframe, state.rotor_speed, inp.rotor_command),
         arm_angle=rate,
     )
+
+
+def _solve3(a: Array, b: Array) -> Array:
+    """``a^-1 b`` for one 3x3 matrix by the adjugate (far cheaper than LU on CPU)."""
+    c0 = jnp.cross(a[1], a[2])
+    c1 = jnp.cross(a[2], a[0])
+    c2 = jnp.cross(a[0], a[1])
+    det = jnp.dot(a[0], c0)
+    return (c0 * b[0] + c1 * b[1] + c2 * b[2]) / det
 
 
 def _axpy(a: float | Array, x: PlantState, y: PlantState) -> PlantState:
