@@ -50,7 +50,9 @@ def peak_mb() -> float:
 
 def paper_case2(duration: float = 10.0) -> Scenario:
     d = ChannelDisturbance(roll=Sine(8.0, 2.0), pitch=Sine(8.0, 2.0), yaw=Sine(2.0, 2.0))
-    return Scenario(name="paper-case2-like", duration=duration, morph=paper_schedule(), disturbance=d)
+    return Scenario(
+        name="paper-case2-like", duration=duration, morph=paper_schedule(), disturbance=d
+    )
 
 
 def bench_single(duration: float) -> dict:
@@ -129,7 +131,13 @@ def bench_crazyflow(duration: float, ours_steps_per_s: float) -> dict:
             done += steps_per_call
         run = time.perf_counter() - t0
         rate = done / run
-        return {"ok": True, "integrator": integ.name, "steps_per_call": steps_per_call, "steps_per_s": rate, "ratio_morphquad_over_crazyflow": ours_steps_per_s / rate}
+        return {
+            "ok": True,
+            "integrator": integ.name,
+            "steps_per_call": steps_per_call,
+            "steps_per_s": rate,
+            "ratio_morphquad_over_crazyflow": ours_steps_per_s / rate,
+        }
     except Exception as exc:  # noqa: BLE001
         return {"ok": False, "reason": f"run failed: {type(exc).__name__}: {str(exc)[:300]}"}
 
@@ -171,9 +179,14 @@ def main() -> None:
     for b in res["batch"]:
         label = f"batch N={b['n']} ({b['duration_s']:g} s)"
         tgt = ">= 1e7" if b["n"] >= 1000 else ""
-        print(f"{label:<28}{b['drone_steps_per_s']:>16,.0f}{tgt:>14}   peak RSS {b['peak_rss_mb']:.0f} MB")
+        print(
+            f"{label:<28}{b['drone_steps_per_s']:>16,.0f}{tgt:>14}   peak RSS {b['peak_rss_mb']:.0f} MB"
+        )
     cf = res["crazyflow"]
-    print("crazyflow:", f"ratio {cf['ratio_morphquad_over_crazyflow']:.3g}" if cf["ok"] else cf["reason"])
+    print(
+        "crazyflow:",
+        f"ratio {cf['ratio_morphquad_over_crazyflow']:.3g}" if cf["ok"] else cf["reason"],
+    )
     print(f"wrote {out}")
 
 

@@ -34,11 +34,11 @@ from .errors import (  # noqa: E402
     MorphquadError,
     ObserverDesignError,
 )
+from .montecarlo import BatchResult, scenario_for_run, simulate_batch  # noqa: E402
 from .plant import PlantInput, PlantOptions, PlantState, dynamics, rk4_step  # noqa: E402
 from .results import SimResult, load_result  # noqa: E402
 from .scenario import list_scenarios, load_scenario  # noqa: E402
 from .sim import Scenario, simulate  # noqa: E402
-from .montecarlo import BatchResult, scenario_for_run, simulate_batch  # noqa: E402
 
 __version__ = "0.1.0"
 

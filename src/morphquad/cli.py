@@ -140,17 +140,17 @@ def main(argv: Sequence[str] | None = None) -> int:
                 _print_airframe(rep)
             return 0
         if args.command in ("list", "check", "run"):
-            from . import runner
+            from .runner import main as runner_main
 
-            return int(runner.main(args))
+            return int(runner_main(args))
         if args.command == "reproduce":
-            from . import reproduce
+            from .reproduce import main as reproduce_main
 
-            return int(reproduce.main(args))
+            return int(reproduce_main(args))
         if args.command == "montecarlo":
-            from . import montecarlo
+            from .montecarlo import main as montecarlo_main
 
-            return int(montecarlo.main(args))
+            return int(montecarlo_main(args))
     except MorphquadError as exc:
         print(f"morphquad: error: {exc}", file=sys.stderr)
         return 2

@@ -256,11 +256,11 @@ def _model_where(spec: _Spec) -> Callable[[SimModel], Any]:
     return lambda m: _walk(getattr(m, root), steps)
 
 
-def _observer_wheres(spec: _Spec, model: SimModel) -> list[Callable[[SimModel], Any]]:
+def _observer_wheres(spec: _Spec, model: SimModel) -> list[Callable[..., Any]]:
     """The GPI observers a bandwidth path redesigns (attitude or position channels)."""
     group = "attitude" if spec.steps[0] == "observer" else "position"
     chans = getattr(model.controller, group)
-    out = []
+    out: list[Callable[..., Any]] = []
     for i, ch in enumerate(chans):
         obs = getattr(ch, "observer", None)
         if isinstance(obs, GPIObserver):
@@ -363,7 +363,8 @@ def _apply_to_scenario(
     for spec, v in zip(specs, values, strict=True):
         if spec.root == "initial":
             init = dataclasses.replace(
-                sc.initial, **{str(spec.steps[0]): tuple(float(x) for x in v)}
+                sc.initial,
+                **{str(spec.steps[0]): tuple(float(x) for x in v)},  # type: ignore[arg-type]
             )
             sc = sc.replace(initial=init)
         elif spec.root == "controller":
@@ -374,7 +375,7 @@ def _apply_to_scenario(
             obj = _scenario_root(sc, spec.root)
             leaf = _walk(obj, spec.steps)
             new = jnp.asarray(v, jnp.asarray(leaf).dtype)
-            obj = eqx.tree_at(lambda o, st=spec.steps: _walk(o, st), obj, new)
+            obj = eqx.tree_at(lambda o, st=spec.steps: _walk(o, st), obj, new)  # type: ignore[misc]
             if spec.root == "airframe" and sc.controller_airframe is None:
                 # the controller keeps the nominal vehicle model
                 sc = sc.replace(controller_airframe=nominal_af)
@@ -462,7 +463,7 @@ def _paths(specs: Sequence[_Spec]) -> tuple[str, ...]:
 
 
 def _wheres(specs: Sequence[_Spec], model: SimModel) -> list[Callable[[SimModel], Any]]:
-    out: list[Callable[[SimModel], Any]] = []
+    out: list[Callable[..., Any]] = []
     for s in specs:
         if s.root == "controller":
             for w in _observer_wheres(s, model):
@@ -805,7 +806,7 @@ def _save_chunk(path: Path, res: Mapping[str, Any]) -> None:
     arrays.update({f"p:{k}": v for k, v in res["params"].items()})
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + ".tmp.npz")
-    np.savez(tmp, **arrays)
+    np.savez(tmp, **arrays)  # type: ignore[arg-type]
     os.replace(tmp, path)  # atomic: a chunk file on disk is always complete
 
 

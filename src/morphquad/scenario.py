@@ -454,7 +454,7 @@ def _controller(cfg: Any, source: str | None) -> ControllerConfig:
             f"{sec}.max_tilt_deg", kw["max_tilt_deg"], "a tilt limit in (0, 90) deg", None, source
         )
     if "observer" in c:
-        kw["observer"] = _observer(c["observer"], f"{sec}.observer", d.observer, source)
+        kw["observer"] = _observer(c["observer"], f"{sec}.observer", d.observer, source)  # type: ignore[arg-type]
     if "position_observer" in c:
         kw["position_observer"] = _observer(
             c["position_observer"], f"{sec}.position_observer", d.position_observer, source
@@ -619,7 +619,7 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
 def _observer_fields(scenario: Scenario) -> list[tuple[str, ObserverConfig]]:
     ctrl = scenario.controller
     out: list[tuple[str, ObserverConfig]] = []
-    if ctrl.attitude == "adrc":
+    if ctrl.attitude == "adrc" and isinstance(ctrl.observer, ObserverConfig):
         out.append(("controller.observer", ctrl.observer))
     if ctrl.position == "adrc":
         out.append(("controller.position_observer", ctrl.position_observer))
@@ -687,9 +687,18 @@ def scenario_summary(sc: Scenario) -> str:
     ctrl = sc.controller
     rate = 1.0 / sc.dt
     rate_s = f"{rate / 1000:g} kHz" if rate >= 1000 else f"{rate:g} Hz"
-    att = "ADRC+" + _observer_label(ctrl.observer) if ctrl.attitude == "adrc" else "PD"
+    if not isinstance(ctrl.attitude, str):
+        att = "custom attitude controllers"
+    elif ctrl.attitude == "adrc":
+        obs = ctrl.observer
+        att = "ADRC+" + (
+            _observer_label(obs) if isinstance(obs, ObserverConfig) else type(obs).__name__
+        )
+    else:
+        att = "PD"
     att += f" Kp={ctrl.kp:g} Kd={ctrl.kd:g}, b {ctrl.b_mode}"
-    pos = f"position {ctrl.position.upper()}({ctrl.position_kp:g}, {ctrl.position_kd:g})"
+    pos_kind = ctrl.position.upper() if isinstance(ctrl.position, str) else "custom"
+    pos = f"position {pos_kind}({ctrl.position_kp:g}, {ctrl.position_kd:g})"
     parts = [f"{sc.name}, {sc.duration:g} s at {rate_s}", att, pos]
     if ctrl.monitors:
         parts.append("monitors " + ", ".join(_observer_label(m) for m in ctrl.monitors))

@@ -383,7 +383,9 @@ def _status_of(state: PlantState, limits: DivergenceLimits) -> Array:
 
 
 def run_model(
-    model: SimModel, key: Array, reducer: Callable[[dict[str, Array]], Any] | None = None
+    model: SimModel,
+    key: Array,
+    reducer: Callable[[dict[str, Array]], Any] | AbstractAccumulator | None = None,
 ) -> tuple[dict[str, Array], Array, Array]:
     """Run a model; pure and jit/vmap-able.
 
