@@ -26,7 +26,9 @@ def test_quick_start_has_exactly_two_bash_commands():
 
 def test_first_command_runs_the_main_job():
     first = quick_start_commands()[0]
-    assert first.endswith("&& morphquad airframe")
+    # the main job is the paper reproduction (issue 4), which needs the plotting and io extras
+    assert first.endswith("&& morphquad reproduce --out reproduce-out")
+    assert 'pip install ".[all]"' in first
     scripts = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["scripts"]
     assert scripts["morphquad"] == "morphquad.cli:main"
 

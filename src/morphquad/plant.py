@@ -193,11 +193,13 @@ def rk4_step(
     dt: float,
     airframe: Airframe,
     options: PlantOptions = DEFAULT_OPTIONS,
+    k1: PlantState | None = None,
 ) -> PlantState:
     """One classical fourth-order Runge-Kutta step of length ``dt`` (s), inputs held.
 
     The quaternion is renormalised after the step. Without rotor lag the rotor speeds are
-    set to the (already limited) commands at the start of the step.
+    set to the (already limited) commands at the start of the step. ``k1``, if given, is
+    ``dynamics`` at that start state (the simulator computes it anyway for its log).
     """
     no_lag = ~(airframe.rotor_time_constant > 0)
     state = eqx.tree_at(
@@ -207,7 +209,8 @@ def rk4_step(
     def f(s: PlantState) -> PlantState:
         return dynamics(s, inp, airframe, options)
 
-    k1 = f(state)
+    if k1 is None:
+        k1 = f(state)
     k2 = f(_axpy(dt / 2, k1, state))
     k3 = f(_axpy(dt / 2, k2, state))
     k4 = f(_axpy(dt, k3, state))

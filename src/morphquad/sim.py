@@ -456,7 +456,8 @@ def run_model(
         # plant
         new = s
         for _ in range(model.substeps):
-            new = rk4_step(new, inp, dt / model.substeps, af, model.plant)
+            k1 = deriv if new is s else None  # the first substep starts at s_now
+            new = rk4_step(new, inp, dt / model.substeps, af, model.plant, k1)
         alive = carry.status == ExitStatus.SUCCESS.code
         status = jnp.where(alive, _status_of(new, model.limits), carry.status)
         ended_now = alive & (status != ExitStatus.SUCCESS.code)
