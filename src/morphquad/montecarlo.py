@@ -349,10 +349,16 @@ def _draw(spec: _Spec, base: np.ndarray, rng: np.random.Generator) -> np.ndarray
 
 
 def _draw_run(
-    scenario: Scenario, specs: Sequence[_Spec], seed: int, index: int
+    scenario: Scenario,
+    specs: Sequence[_Spec],
+    seed: int,
+    index: int,
+    bases: Sequence[np.ndarray] | None = None,
 ) -> list[np.ndarray]:
     rng = np.random.default_rng(run_seed(seed, index))
-    return [_draw(s, _base_value(scenario, s), rng) for s in specs]
+    if bases is None:
+        bases = [_base_value(scenario, s) for s in specs]
+    return [_draw(s, b, rng) for s, b in zip(specs, bases, strict=True)]
 
 
 def _apply_to_scenario(
@@ -497,7 +503,8 @@ def _chunk_inputs(
     scenario: Scenario, base: SimModel, specs: Sequence[_Spec], seed: int, indices: np.ndarray
 ) -> tuple[tuple[np.ndarray, ...], dict[str, np.ndarray], np.ndarray]:
     """Stacked leaves (run axis first), the drawn values and the run seeds of some runs."""
-    draws = [_draw_run(scenario, specs, seed, int(i)) for i in indices]
+    bases = [_base_value(scenario, s) for s in specs]  # once per chunk, not per run
+    draws = [_draw_run(scenario, specs, seed, int(i), bases) for i in indices]
     seeds = np.array([run_seed(seed, int(i)) for i in indices], np.uint32)
     params = {s.path: np.stack([d[k] for d in draws]) for k, s in enumerate(specs)}
     leaves: list[np.ndarray] = []
