@@ -104,6 +104,31 @@ def bench_batch(n: int, duration: float) -> dict:
     }
 
 
+def bench_memory(n: int, duration: float) -> dict:
+    """Peak RSS of a summary-only study of ``n`` runs, measured in a fresh process.
+
+    In summary mode the metrics are accumulated in the scan carry, so memory does not depend on
+    the duration: the cases at two durations show it, and the 10 s figure follows.
+    """
+    import subprocess
+
+    code = (
+        "import json, resource, sys; sys.argv = ['x'];"
+        "import morphquad; from benchmarks.bench_sim import paper_case2;"
+        "from morphquad.montecarlo import simulate_batch;"
+        f"r = simulate_batch(paper_case2({duration}), {n}, vary={{'airframe.body_mass': "
+        "'scale_normal:0.05'}, summary_only=True, chunk_size=1000);"
+        "print(json.dumps({'peak_rss_mb': resource.getrusage(resource.RUSAGE_SELF).ru_maxrss"
+        " / 1024, 'failed': int((~r.ok).sum())}))"
+    )
+    t0 = time.perf_counter()
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, cwd=HERE.parent, check=True
+    )
+    res = json.loads(out.stdout.strip().splitlines()[-1])
+    return {"n": n, "duration_s": duration, "wall_s": time.perf_counter() - t0, **res}
+
+
 def bench_crazyflow(duration: float, ours_steps_per_s: float) -> dict:
     try:
         import crazyflow  # noqa: F401
@@ -169,6 +194,8 @@ def main() -> None:
         bench_batch(n, d * q) for n, d in ((1, 10.0), (100, 10.0), (1000, 2.0), (10000, 0.5))
     ]
     res["crazyflow"] = bench_crazyflow(2.0, res["single"]["steps_per_s"])
+    res["memory"] = [bench_memory(n, d) for n, d in ((10_000, 0.01), (10_000, 0.05))]
+    res["memory"].append(bench_memory(100_000 if not a.quick else 20_000, 0.01))
     res["peak_rss_mb"] = peak_mb()
     out = HERE / ("results_quick.json" if a.quick else "results.json")
     out.write_text(json.dumps(res, indent=2))
@@ -182,6 +209,9 @@ def main() -> None:
         print(
             f"{label:<28}{b['drone_steps_per_s']:>16,.0f}{tgt:>14}   peak RSS {b['peak_rss_mb']:.0f} MB"
         )
+    for mem in res["memory"]:
+        label = f"memory {mem['n']} runs ({mem['duration_s']:g} s)"
+        print(f"{label:<28}{mem['peak_rss_mb']:>13,.0f} MB{'< 2048 MB':>14}")
     cf = res["crazyflow"]
     print(
         "crazyflow:",

@@ -108,6 +108,9 @@ def build_parser() -> argparse.ArgumentParser:
     rp = sub.add_parser("reproduce", help="reproduce every result of the paper")
     rp.add_argument("--out", default="reproduce-out", help="output folder")
     rp.add_argument("--no-progress", action="store_true", help="no progress display")
+    rp.add_argument(
+        "--quick", action="store_true", help="shorter runs (8.5 s instead of 15 s), same figures"
+    )
     # -- montecarlo (montecarlo.py)
     mc = sub.add_parser("montecarlo", help="Monte-Carlo study of a scenario")
     mc.add_argument("scenario", help="scenario name or TOML file")
