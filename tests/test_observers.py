@@ -538,3 +538,15 @@ def test_nonlinear_eso_tracks_constant_disturbance(at_rest):
     y = sampled_truth(lambda t: f0 * t**2 / 2, dt, n, bu)
     z = run_f(NonlinearESO(W0, dt=dt), y, bu)
     np.testing.assert_allclose(z[-200:], f0, rtol=1e-6)
+
+
+def test_plain_jax_jit_of_bound_methods():
+    # Source: identity hashing of AbstractObserver; jax.jit(obs.step) must equal the eager step.
+    obs = GPIObserver(extended_states=4, bandwidth=50.0, dt=1e-3)
+    s0 = obs.init(0.1)
+    eager = obs.step(s0, 0.12, 0.3, 250.0)
+    jitted = jax.jit(obs.step)(s0, 0.12, 0.3, 250.0)
+    np.testing.assert_array_equal(np.asarray(jitted), np.asarray(eager))
+    np.testing.assert_array_equal(
+        np.asarray(jax.jit(obs.estimate)(eager).f), np.asarray(obs.estimate(eager).f)
+    )

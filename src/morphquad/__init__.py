@@ -27,6 +27,12 @@ from .allocation import (  # noqa: E402
     effectiveness_matrix,
     hover_speeds,
 )
+from .controllers import (  # noqa: E402
+    AbstractChannelController,
+    ADRCChannel,
+    CascadeController,
+    PDChannel,
+)
 from .errors import (  # noqa: E402
     AllocationError,
     ConfigError,
@@ -35,22 +41,41 @@ from .errors import (  # noqa: E402
     ObserverDesignError,
 )
 from .montecarlo import BatchResult, scenario_for_run, simulate_batch  # noqa: E402
+from .observers import (  # noqa: E402
+    ESO,
+    AbstractObserver,
+    Estimate,
+    GPIObserver,
+    NonlinearESO,
+)
 from .plant import PlantInput, PlantOptions, PlantState, dynamics, rk4_step  # noqa: E402
 from .results import SimResult, load_result  # noqa: E402
 from .scenario import list_scenarios, load_scenario  # noqa: E402
-from .sim import Scenario, simulate  # noqa: E402
+from .sim import ControllerConfig, ObserverConfig, Scenario, simulate  # noqa: E402
 
 __version__ = "0.1.0"
 
 __all__ = [
+    "ADRCChannel",
+    "AbstractChannelController",
+    "AbstractObserver",
     "Airframe",
     "AllocationError",
     "AllocationResult",
+    "BatchResult",
+    "CascadeController",
     "ConfigError",
+    "ControllerConfig",
+    "ESO",
+    "Estimate",
     "ExitStatus",
+    "GPIObserver",
     "MassProperties",
     "MorphquadError",
+    "NonlinearESO",
+    "ObserverConfig",
     "ObserverDesignError",
+    "PDChannel",
     "PlantInput",
     "PlantOptions",
     "PlantState",
@@ -71,8 +96,7 @@ __all__ = [
     "mass_properties",
     "rk4_step",
     "rotor_positions",
+    "scenario_for_run",
     "simulate",
     "simulate_batch",
-    "scenario_for_run",
-    "BatchResult",
 ]

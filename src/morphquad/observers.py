@@ -73,13 +73,21 @@ class AbstractObserver(eqx.Module):
     3. ``estimate(state)`` returns an :class:`Estimate` in physical units.
     4. All three methods are pure functions of their arguments and of the observer's fields: no Python
        side effects, no data-dependent Python control flow, so they work under ``jax.jit``,
-       ``jax.vmap`` and ``jax.lax.scan`` (jit a function that closes over the observer, or use
-       ``equinox.filter_jit(obs.step)``: an observer holds arrays, so it is not hashable).
+       ``jax.vmap`` and ``jax.lax.scan``; ``jax.jit(obs.step)`` works directly (observers hash
+       and compare by identity, see below), as do ``equinox.filter_jit`` and closures.
     5. One call handles one channel; batches of channels are handled by ``jax.vmap`` over the state
        and the inputs (the built-in observers also accept leading batch axes directly).
     6. Construction validates the parameters: bad values raise :class:`~morphquad.errors.ConfigError`,
        an unstable design raises :class:`~morphquad.errors.ObserverDesignError`.
     """
+
+    # Identity hashing: an observer holds arrays, so equinox's field-wise hash fails and
+    # ``jax.jit(obs.step)`` would raise. Observers are immutable, so identity is a correct key.
+    def __hash__(self) -> int:
+        return id(self)
+
+    def __eq__(self, other: object) -> bool:
+        return self is other
 
     @abc.abstractmethod
     def init(self, y0: ArrayLike) -> Any:
