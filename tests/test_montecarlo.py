@@ -204,3 +204,13 @@ def test_bad_paths_and_sizes():
         simulate_batch(SCENARIO, 0)
     with pytest.raises(ConfigError, match="chunk_size"):
         simulate_batch(SCENARIO, 2, chunk_size=0)
+
+
+def test_est_rms_is_the_error_of_the_whole_lumped_disturbance(batch_full):
+    # Source: the observer estimates f_true + d_ext (x'' = f + b u + d, NOTES.md C15), so est_rms
+    # must be computed against that sum. Recomputed here independently from the full log of run 0.
+    log = {k: np.asarray(v)[0] for k, v in batch_full.logs.items()}
+    n = int(batch_full.step_end[0])
+    err = log["est_f"][:n] - log["f_true"][:n] - log["d_ext"][:n]
+    expected = np.sqrt(np.mean(np.sum(err**2, -1)))
+    np.testing.assert_allclose(batch_full.metrics["est_rms"][0], expected, rtol=1e-12)

@@ -46,7 +46,8 @@ Summary metrics (sample based, over the samples before the run ended):
 
 - ``pos_rmse`` (m): RMS of ``|p - p_ref|``; ``pos_peak`` (m): its maximum;
 - ``att_rmse`` (rad): RMS of ``|wrap(euler - attitude set point)|``;
-- ``est_rms`` (rad/s^2): RMS of ``|f_hat - f_true|`` over the three attitude channels;
+- ``est_rms`` (rad/s^2): RMS of ``|f_hat - (f_true + d_ext)|`` over the three attitude channels
+  (the observer estimates the whole lumped disturbance, external part included);
 - ``sat_time`` (s): time with at least one rotor at a speed limit;
 - ``status`` (:class:`~morphquad.errors.ExitStatus` code) and ``step_end``.
 """
@@ -422,7 +423,7 @@ class SummaryAccumulator(AbstractAccumulator):
         w = alive.astype(jnp.float64)
         pos2 = jnp.sum((log["pos_w"] - log["pos_ref"]) ** 2)
         att2 = jnp.sum(wrap_angle(log["euler"] - log["attitude_sp"]) ** 2)
-        est2 = jnp.sum((log["est_f"] - log["f_true"]) ** 2)
+        est2 = jnp.sum((log["est_f"] - log["f_true"] - log["d_ext"]) ** 2)
         sat = jnp.any(log["saturated"]).astype(jnp.float64)
         return {
             "n": state["n"] + w,
@@ -458,7 +459,7 @@ def metrics_from_logs(logs: Mapping[str, np.ndarray], step_end: int, dt: float) 
         "pos2": pos2.sum(),
         "pos2_max": pos2.max() if n else 0.0,
         "att2": np.sum(att**2),
-        "est2": np.sum((g["est_f"] - g["f_true"]) ** 2),
+        "est2": np.sum((g["est_f"] - g["f_true"] - g["d_ext"]) ** 2),
         "sat": np.sum(np.any(g["saturated"], -1)),
     }
     return {k: float(v) for k, v in _finish(acc, dt).items()}
