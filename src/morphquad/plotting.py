@@ -106,6 +106,7 @@ def plot_run(result: Any, out_dir: str | Path, stem: str | None = None) -> list[
         if ref is not None:
             ax.plot(t, ref[:, i], color=colors[i], linestyle="--", linewidth=0.9)
     ax.set_ylabel("position (m), NED")
+    _min_span(ax, 0.02)  # round-off of a perfect hold must not look like motion
     ax.set_title(f"{result.scenario}: position (solid) vs reference (dashed)")
     ax.legend(loc="best", ncol=3)
     _status_note(ax, result)
@@ -119,6 +120,7 @@ def plot_run(result: Any, out_dir: str | Path, stem: str | None = None) -> list[
         for i in range(3):
             ax.plot(t, sp[:, i], color=colors[i], linestyle="--", linewidth=0.9)
     ax.set_ylabel("attitude (deg)")
+    _min_span(ax, 0.2)
     ax.set_title("ZYX Euler angles (solid) and set points (dashed)")
     ax.legend(loc="best", ncol=3)
     # arms
@@ -134,6 +136,8 @@ def plot_run(result: Any, out_dir: str | Path, stem: str | None = None) -> list[
     for i in range(rs.shape[1]):
         ax.plot(t, rs[:, i], label=f"rotor {i + 1}")
     ax.set_ylabel("rotor speed (rad/s)")
+    _min_span(ax, 20.0)
+    ax.ticklabel_format(axis="y", useOffset=False)
     ax.set_xlabel("time (s)")
     ax.legend(loc="best", ncol=4)
     for a in axes:
