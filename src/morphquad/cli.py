@@ -111,7 +111,7 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument(
         "--quick", action="store_true", help="shorter runs (8.5 s instead of 15 s), same figures"
     )
-    # -- montecarlo (montecarlo.py)
+    # -- montecarlo (montecarlo/)
     mc = sub.add_parser("montecarlo", help="Monte-Carlo study of a scenario")
     mc.add_argument("scenario", help="scenario name or TOML file")
     mc.add_argument("--runs", type=int, default=100)

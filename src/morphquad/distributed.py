@@ -21,7 +21,8 @@ from pathlib import Path
 from typing import Any
 
 from .errors import ConfigError
-from .montecarlo import BatchResult, run_study
+from .montecarlo.batch import BatchResult
+from .montecarlo.study import run_study
 from .sim import Scenario
 
 __all__ = ["dask_executor", "local_cluster", "run_study_distributed"]

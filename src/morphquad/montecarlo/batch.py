@@ -1,0 +1,438 @@
+"""Batched execution: summary metrics, compiled vmapped chunks and their results.
+
+:func:`compute_chunk` runs one chunk of a study (a pure function of its arguments, the unit of
+work of :func:`~morphquad.montecarlo.study.run_study` and :mod:`morphquad.distributed`);
+:func:`simulate_batch` runs a whole study in memory and returns a :class:`BatchResult`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Callable, Mapping, Sequence
+from typing import Any
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ..errors import ConfigError, ExitStatus
+from ..frames import wrap_angle
+from ..sim import AbstractAccumulator, Scenario, SimModel, build_model, run_model
+from .vary import (
+    _OBS_LEAVES,
+    _base_value,
+    _draw_run,
+    _model_where,
+    _observer_wheres,
+    _rescaled,
+    _Spec,
+    _vary_dict,
+    parse_vary,
+    run_seed,
+    scenario_for_run,
+)
+
+__all__ = [
+    "METRICS",
+    "BatchResult",
+    "SummaryAccumulator",
+    "compute_chunk",
+    "metrics_from_logs",
+    "simulate_batch",
+    "summary_statistics",
+]
+
+METRICS = ("pos_rmse", "pos_peak", "att_rmse", "est_rms", "sat_time")
+"""Names of the summary metrics (see :mod:`morphquad.montecarlo` for units and definitions)."""
+
+# --------------------------------------------------------------------------------------------
+# Batched execution
+
+
+class SummaryAccumulator(AbstractAccumulator):
+    """Running sums of the summary metrics (see :mod:`morphquad.montecarlo`)."""
+
+    def init(self, model: SimModel) -> dict[str, jax.Array]:
+        z = jnp.zeros((), jnp.float64)
+        return {"n": z, "pos2": z, "pos2_max": z, "att2": z, "est2": z, "sat": z}
+
+    def update(
+        self, state: dict[str, jax.Array], log: dict[str, jax.Array], alive: jax.Array
+    ) -> Any:
+        w = alive.astype(jnp.float64)
+        pos2 = jnp.sum((log["pos_w"] - log["pos_ref"]) ** 2)
+        att2 = jnp.sum(wrap_angle(log["euler"] - log["attitude_sp"]) ** 2)
+        est2 = jnp.sum((log["est_f"] - log["f_true"] - log["d_ext"]) ** 2)
+        sat = jnp.any(log["saturated"]).astype(jnp.float64)
+        return {
+            "n": state["n"] + w,
+            "pos2": state["pos2"] + w * pos2,
+            "pos2_max": jnp.where(alive, jnp.maximum(state["pos2_max"], pos2), state["pos2_max"]),
+            "att2": state["att2"] + w * att2,
+            "est2": state["est2"] + w * est2,
+            "sat": state["sat"] + w * sat,
+        }
+
+
+def _finish(acc: Mapping[str, Any], dt: float) -> dict[str, np.ndarray]:
+    n = np.asarray(acc["n"], np.float64)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        inv = np.where(n > 0, 1.0 / np.maximum(n, 1.0), np.nan)
+        return {
+            "pos_rmse": np.sqrt(np.asarray(acc["pos2"]) * inv),
+            "pos_peak": np.sqrt(np.asarray(acc["pos2_max"])) + 0.0 * inv,
+            "att_rmse": np.sqrt(np.asarray(acc["att2"]) * inv),
+            "est_rms": np.sqrt(np.asarray(acc["est2"]) * inv),
+            "sat_time": np.asarray(acc["sat"]) * dt,
+        }
+
+
+def metrics_from_logs(logs: Mapping[str, np.ndarray], step_end: int, dt: float) -> dict[str, float]:
+    """The summary metrics of one run from its full log (time first), truncated at ``step_end``."""
+    n = int(step_end)
+    g = {k: np.asarray(v)[:n] for k, v in logs.items()}
+    pos2 = np.sum((g["pos_w"] - g["pos_ref"]) ** 2, -1)
+    att = np.mod(g["euler"] - g["attitude_sp"] + np.pi, 2 * np.pi) - np.pi
+    acc = {
+        "n": n,
+        "pos2": pos2.sum(),
+        "pos2_max": pos2.max() if n else 0.0,
+        "att2": np.sum(att**2),
+        "est2": np.sum((g["est_f"] - g["f_true"] - g["d_ext"]) ** 2),
+        "sat": np.sum(np.any(g["saturated"], -1)),
+    }
+    return {k: float(v) for k, v in _finish(acc, dt).items()}
+
+
+def _paths(specs: Sequence[_Spec]) -> tuple[str, ...]:
+    return tuple(s.text for s in specs)
+
+
+def _wheres(specs: Sequence[_Spec], model: SimModel) -> list[Callable[[SimModel], Any]]:
+    out: list[Callable[..., Any]] = []
+    for s in specs:
+        if s.root == "controller":
+            for w in _observer_wheres(s, model):
+                out.extend(lambda m, w=w, name=name: getattr(w(m), name) for name in _OBS_LEAVES)
+        else:
+            out.append(_model_where(s))
+    return out
+
+
+@eqx.filter_jit
+def _run_batched(
+    base: SimModel,
+    leaves: tuple[jax.Array, ...],
+    keys: jax.Array,
+    texts: tuple[str, ...],
+    summary: bool,
+) -> Any:
+    specs = parse_vary(list(texts))
+    wheres = _wheres(specs, base)
+
+    def one(lv: tuple[jax.Array, ...], key: jax.Array) -> Any:
+        model = base
+        if wheres:
+            model = eqx.tree_at(lambda m: tuple(w(m) for w in wheres), base, replace=lv)
+        return run_model(model, key, SummaryAccumulator() if summary else None)
+
+    return jax.vmap(one)(leaves, keys)
+
+
+def _chunk_inputs(
+    scenario: Scenario, base: SimModel, specs: Sequence[_Spec], seed: int, indices: np.ndarray
+) -> tuple[tuple[np.ndarray, ...], dict[str, np.ndarray], np.ndarray]:
+    """Stacked leaves (run axis first), the drawn values and the run seeds of some runs."""
+    bases = [_base_value(scenario, s) for s in specs]  # once per chunk, not per run
+    draws = [_draw_run(scenario, specs, seed, int(i), bases) for i in indices]
+    seeds = np.array([run_seed(seed, int(i)) for i in indices], np.uint32)
+    params = {s.path: np.stack([d[k] for d in draws]) for k, s in enumerate(specs)}
+    leaves: list[np.ndarray] = []
+    for k, s in enumerate(specs):
+        if s.root == "controller":
+            wheres = _observer_wheres(s, base)
+            cfg = getattr(scenario.controller, str(s.steps[0]))
+            per_run = []
+            for d in draws:
+                obs_i = dataclasses.replace(cfg, bandwidth=float(d[k])).build(scenario.dt)
+                per_run.append([_rescaled(obs_i, w(base)) for w in wheres])  # type: ignore[arg-type]
+            for j in range(len(wheres)):
+                for q in range(len(_OBS_LEAVES)):
+                    leaves.append(np.stack([r[j][q] for r in per_run]))
+        else:
+            dtype = np.asarray(_model_where(s)(base)).dtype
+            leaves.append(params[s.path].astype(dtype))
+    return tuple(leaves), params, seeds
+
+
+def _chunk_layout(n_runs: int, chunk_size: int | None, summary_only: bool) -> tuple[int, int]:
+    if isinstance(n_runs, bool) or not isinstance(n_runs, int | np.integer) or n_runs < 1:
+        raise ConfigError("n_runs", n_runs, "an integer >= 1")
+    if chunk_size is None:
+        chunk_size = min(int(n_runs), 1024 if summary_only else 16)
+    if (
+        isinstance(chunk_size, bool)
+        or not isinstance(chunk_size, int | np.integer)
+        or chunk_size < 1
+    ):
+        raise ConfigError("chunk_size", chunk_size, "an integer >= 1 (runs per compiled call)")
+    return int(chunk_size), math.ceil(int(n_runs) / int(chunk_size))
+
+
+def compute_chunk(
+    scenario: Scenario,
+    n_runs: int,
+    chunk_index: int,
+    chunk_size: int,
+    *,
+    seed: int = 0,
+    vary: Mapping[str, str] | Sequence[str] | None = None,
+    summary_only: bool = True,
+) -> dict[str, Any]:
+    """Runs ``[chunk_index * chunk_size, ...)`` of a study: a pure function of its arguments.
+
+    Every chunk has ``chunk_size`` lanes (the last one is padded by repeating its last run and
+    truncated), so one compiled function serves the whole study.
+
+    Returns:
+        ``{"index", "seed", "status", "step_end", "metrics", "params", "logs"}`` (numpy
+        arrays with the run axis first; ``logs`` only when ``summary_only`` is False).
+    """
+    specs = parse_vary(vary)
+    start = int(chunk_index) * int(chunk_size)
+    stop = min(start + int(chunk_size), int(n_runs))
+    if not 0 <= start < stop:
+        raise ConfigError("chunk_index", chunk_index, f"a chunk of a study of {n_runs} runs")
+    idx = np.arange(start, stop)
+    padded = np.concatenate([idx, np.full(int(chunk_size) - idx.size, idx[-1])])
+    base = build_model(scenario)
+    leaves, params, seeds = _chunk_inputs(scenario, base, specs, seed, padded)
+    keys = jax.vmap(jax.random.PRNGKey)(jnp.asarray(seeds))
+    out, status, step_end = _run_batched(
+        base, tuple(jnp.asarray(x) for x in leaves), keys, _paths(specs), summary_only
+    )
+    out = jax.device_get(out)
+    n = idx.size
+    status = np.asarray(status)[:n].astype(np.int64)
+    step_end = np.asarray(step_end)[:n].astype(np.int64)
+    res: dict[str, Any] = {
+        "index": idx,
+        "seed": seeds[:n].astype(np.int64),
+        "status": status,
+        "step_end": step_end,
+        "params": {k: v[:n] for k, v in params.items()},
+    }
+    if summary_only:
+        res["metrics"] = {k: v[:n] for k, v in _finish(out, scenario.dt).items()}
+        res["logs"] = None
+    else:
+        logs = {k: np.asarray(v)[:n] for k, v in out.items()}
+        per = [
+            metrics_from_logs({k: v[j] for k, v in logs.items()}, step_end[j], scenario.dt)
+            for j in range(n)
+        ]
+        res["metrics"] = {m: np.array([p[m] for p in per]) for m in METRICS}
+        res["logs"] = logs
+    return res
+
+
+# --------------------------------------------------------------------------------------------
+# Results
+
+
+def summary_statistics(
+    metrics: Mapping[str, np.ndarray],
+    status: np.ndarray,
+    thresholds: Mapping[str, float] | None = None,
+) -> dict[str, dict[str, float]]:
+    """Statistics of each metric over the successful runs, and failure rates.
+
+    Args:
+        metrics: metric name -> values, shape (N,).
+        status: :class:`ExitStatus` codes, shape (N,).
+        thresholds: optional metric name -> limit; a run whose metric exceeds it counts as a
+            failure of that metric.
+
+    Returns:
+        Per metric: ``mean``, ``std``, ``min``, ``p5``, ``p50``, ``p95``, ``max`` (over the
+        successful runs with a finite value; NaN if none), ``n`` (how many) and ``failure_rate``:
+        the fraction of all runs that did not succeed, have a non-finite value or exceed the
+        threshold. Key ``"_all"``: ``runs``, ``failed`` and ``failure_rate`` of the statuses.
+    """
+    status = np.asarray(status)
+    ok = status == ExitStatus.SUCCESS.code
+    total = max(status.size, 1)
+    out: dict[str, dict[str, float]] = {
+        "_all": {
+            "runs": float(status.size),
+            "failed": float(np.sum(~ok)),
+            "failure_rate": float(np.sum(~ok)) / total,
+        }
+    }
+    for name, vals in metrics.items():
+        v = np.asarray(vals, np.float64)
+        good = ok & np.isfinite(v)
+        sel = v[good]
+        fail = ~good
+        if thresholds and name in thresholds:
+            fail = fail | (v > thresholds[name])
+        stats: dict[str, float] = {
+            "n": float(sel.size),
+            "failure_rate": float(np.sum(fail)) / total,
+        }
+        if sel.size:
+            p5, p50, p95 = np.percentile(sel, [5, 50, 95])
+            stats.update(
+                mean=float(sel.mean()),
+                std=float(sel.std()),
+                min=float(sel.min()),
+                p5=float(p5),
+                p50=float(p50),
+                p95=float(p95),
+                max=float(sel.max()),
+            )
+        else:
+            stats.update({k: math.nan for k in ("mean", "std", "min", "p5", "p50", "p95", "max")})
+        out[name] = stats
+    return out
+
+
+@dataclasses.dataclass
+class BatchResult:
+    """Result of :func:`simulate_batch` or :func:`run_study`.
+
+    Attributes:
+        scenario: the nominal scenario.
+        seed: the study seed; vary: the vary specification (path -> distribution).
+        run_seed: seed of each run, shape (N,).
+        status: :class:`ExitStatus` code of each run, shape (N,).
+        step_end: sample where each run ended, shape (N,).
+        metrics: metric name -> values, shape (N,) (see :data:`METRICS`).
+        params: vary path -> drawn values, shape (N, ...).
+        logs: full time series (name -> (N, T, ...)) unless ``summary_only``; samples after a
+            run's ``step_end`` are frozen and not part of the run.
+    """
+
+    scenario: Scenario
+    seed: int
+    vary: dict[str, str]
+    run_seed: np.ndarray
+    status: np.ndarray
+    step_end: np.ndarray
+    metrics: dict[str, np.ndarray]
+    params: dict[str, np.ndarray]
+    logs: dict[str, np.ndarray] | None = None
+
+    @property
+    def n_runs(self) -> int:
+        return int(self.status.size)
+
+    @property
+    def statuses(self) -> list[ExitStatus]:
+        """Statuses as :class:`ExitStatus` members."""
+        return [ExitStatus.from_code(int(c)) for c in self.status]
+
+    @property
+    def ok(self) -> np.ndarray:
+        """Mask of the runs that completed their duration."""
+        return self.status == ExitStatus.SUCCESS.code
+
+    @property
+    def failure_rate(self) -> float:
+        return float(np.mean(~self.ok))
+
+    def summary(self, thresholds: Mapping[str, float] | None = None) -> dict[str, dict[str, float]]:
+        """See :func:`summary_statistics`."""
+        return summary_statistics(self.metrics, self.status, thresholds)
+
+    def to_dataframe(self) -> Any:
+        """One row per run: seed, status, step_end, metrics and drawn parameters (pandas)."""
+        import pandas as pd
+
+        cols: dict[str, Any] = {
+            "run_seed": self.run_seed,
+            "status": [s.name for s in self.statuses],
+            "step_end": self.step_end,
+        }
+        cols.update(self.metrics)
+        for k, v in self.params.items():
+            v = np.asarray(v).reshape(self.n_runs, -1)
+            for j in range(v.shape[1]):
+                cols[k if v.shape[1] == 1 else f"{k}[{j}]"] = v[:, j]
+        return pd.DataFrame(cols, index=pd.RangeIndex(self.n_runs, name="run"))
+
+    def run(self, index: int) -> Any:
+        """Run ``index`` as a :class:`~morphquad.results.SimResult` (needs the full logs)."""
+        from ..results import SimResult
+
+        if self.logs is None:
+            raise ConfigError(
+                "logs",
+                None,
+                "a batch run with summary_only=False",
+                "or rerun it alone: simulate(scenario_for_run(scenario, index, seed, vary))",
+            )
+        sc = scenario_for_run(self.scenario, index, self.seed, self.vary)
+        logs = {k: v[index] for k, v in self.logs.items()}
+        return SimResult.from_logs(sc, logs, int(self.status[index]), int(self.step_end[index]))
+
+
+def _merge(
+    scenario: Scenario, seed: int, specs: Sequence[_Spec], chunks: Sequence[Mapping[str, Any]]
+) -> BatchResult:
+    chunks = sorted(chunks, key=lambda c: int(c["index"][0]))
+    cat = lambda key: np.concatenate([np.asarray(c[key]) for c in chunks])  # noqa: E731
+    metrics = {m: np.concatenate([c["metrics"][m] for c in chunks]) for m in METRICS}
+    params = {s.path: np.concatenate([c["params"][s.path] for c in chunks]) for s in specs}
+    logs = None
+    if chunks and chunks[0].get("logs") is not None:
+        logs = {k: np.concatenate([c["logs"][k] for c in chunks]) for k in chunks[0]["logs"]}
+    return BatchResult(
+        scenario=scenario,
+        seed=int(seed),
+        vary=_vary_dict(specs),
+        run_seed=cat("seed"),
+        status=cat("status"),
+        step_end=cat("step_end"),
+        metrics=metrics,
+        params=params,
+        logs=logs,
+    )
+
+
+def simulate_batch(
+    scenario: Scenario,
+    n_runs: int,
+    *,
+    seed: int = 0,
+    vary: Mapping[str, str] | Sequence[str] | None = None,
+    summary_only: bool = False,
+    chunk_size: int | None = None,
+) -> BatchResult:
+    """Simulate ``n_runs`` variations of a scenario in compiled, vmapped chunks.
+
+    Args:
+        scenario: the nominal scenario.
+        n_runs: number of runs.
+        seed: study seed; run ``i`` uses ``run_seed(seed, i)`` (:mod:`morphquad.montecarlo`).
+        vary: parameter path -> distribution (:mod:`morphquad.montecarlo`), or ``"path=dist"``
+            strings.
+        summary_only: keep only the metrics (accumulated inside the scan: memory independent of
+            the duration) instead of the full time series.
+        chunk_size: runs per compiled call (default 1024 with ``summary_only``, else 16); memory
+            grows with it.
+
+    Returns:
+        :class:`BatchResult`; diverging runs carry their status, the others are unaffected.
+    """
+    specs = parse_vary(vary)
+    size, n_chunks = _chunk_layout(n_runs, chunk_size, summary_only)
+    chunks = [
+        compute_chunk(
+            scenario, int(n_runs), c, size, seed=seed, vary=vary, summary_only=summary_only
+        )
+        for c in range(n_chunks)
+    ]
+    return _merge(scenario, seed, specs, chunks)
