@@ -12,7 +12,7 @@ import pytest
 import morphquad.reproduce as reproduce_mod
 from morphquad.errors import ExitStatus
 from morphquad.plotting import plot_run
-from morphquad.reproduce import CLAIMS, OSC_LIMIT, Report, main, reproduce
+from morphquad.reproduce import ASYM_IDS, CLAIMS, OSC_LIMIT, Report, main, reproduce
 from morphquad.results import SimResult
 
 
@@ -82,6 +82,8 @@ def test_every_run_and_variant_ran(rep: Report) -> None:
     assert {"C1", "C9", "Euler", "C13", "C6", "C5", "C11", "C12", "C8", "C14"} <= ids
     for v in rep.variants:
         assert v["key"] and v["status"] in {s.name for s in ExitStatus}
+    assert "asym-fold GPI" in labels
+    assert all(f"asym-fold {vid}" in labels for vid in ASYM_IDS)
 
 
 def test_verdicts_agree_with_the_numbers(rep: Report) -> None:
@@ -124,6 +126,40 @@ def test_paper_variants_measured(rep: Report) -> None:
     assert v["C1"]["design"]["max_real_part"] > 0
     # C9: b = 1/Jyy on yaw makes the yaw error grow (X shape) while the default decays
     assert v["C9"]["yaw_growth_rate_1_s"] > 0 > v["C9"]["default_yaw_growth_rate_1_s"]
+
+
+def test_asymmetric_case_shows_the_options(rep: Report) -> None:
+    data = json.loads((rep.out_dir / "report.json").read_text())
+    rows = {row["id"]: row for row in data["asym_variants"]}
+    assert ["default", *ASYM_IDS] == [row["id"] for row in data["asym_variants"]]
+    metrics = (
+        "cog_max_m",
+        "jxy_max_kgm2",
+        "position_rmse_m",
+        "position_peak_after_3s_m",
+        "attitude_peak_error_deg",
+        "saturated_s",
+    )
+    for row in rows.values():
+        assert all(isinstance(row[k], float) for k in metrics), row
+        assert row["status"] in {s.name for s in ExitStatus}
+    for vid in ASYM_IDS:
+        assert rows[vid]["verdict"].startswith(f"{vid} ")
+    md = (rep.out_dir / "report.md").read_text()
+    assert "## Paper-literal options on an asymmetric case" in md
+    assert all(rows[vid]["verdict"] in md for vid in ASYM_IDS)
+    base = rows["default"]
+    # folding one arm alone moves the CoG off the centre and makes Jxy nonzero in the full tensor
+    # (NOTES.md section 4); measured: CoG 9.2 mm, |Jxy| 4.7e-4 kg m^2 once the arm is folded
+    assert base["cog_max_m"] > 1e-3 and base["jxy_max_kgm2"] > 1e-4
+    # ... and (almost) zero in the diagonal-only variant C6 (measured 1.4e-5 kg m^2, -97 %)
+    assert rows["C6"]["jxy_max_kgm2"] < 0.1 * base["jxy_max_kgm2"] and rows["C6"]["model_changed"]
+    # the 90 deg yaw step at 7 s saturates rotors (measured about 0.7 s in saturation), so the
+    # unbounded inverse C12 (NOTES.md C12: limits ignored) changes the closed loop (measured in the
+    # full run: DIVERGED at 7.7 s, peak roll/pitch error 115 deg vs 16 deg)
+    assert base["status"] == "SUCCESS" and base["saturated_s"] > 0.05
+    assert rows["C12"]["outcome_changed"]
+    assert rows["C12"]["attitude_peak_error_deg"] > 2 * base["attitude_peak_error_deg"]
 
 
 def test_main_prints_summary(

@@ -2,8 +2,9 @@
 
 :func:`reproduce` runs the paper's scenarios (``paper-morph``, ``paper-internal``,
 ``paper-external``, ``paper-case1..3``, loaded with :func:`morphquad.scenario.load_scenario`), a
-sensor-noise run, the PD baselines and one run per paper-literal option of NOTES.md section 2, and
-writes into the output folder:
+sensor-noise run, the PD baselines, one run per paper-literal option of NOTES.md section 2, the
+options that the symmetric paper morph cannot show (:data:`ASYM_IDS`) again on an asymmetric case
+(:func:`asym_scenario`: one arm folds, rotors saturate), and writes into the output folder:
 
 - ``fig2-shapes``, ``fig3-arm-angles``, ``fig4-internal``, ``fig5-external``, ``fig6-case1``,
   ``fig7-case2``, ``fig8-case3`` (PNG and SVG), laid out like the paper's figures;
@@ -64,6 +65,12 @@ FLAT_AFTER = 0.1
 """The "flat part" of a square wave starts this long (s) after each edge."""
 YAW_KICK_DEG = 1.0
 """Initial yaw error (deg) of the C9 runs, so that an unstable yaw loop shows within the run."""
+ASYM_IDS = ("C6", "C5", "C11", "C12", "C8", "C14")
+"""The paper-literal options rerun on the asymmetric case (:func:`asym_scenario`)."""
+ASYM_YAW_STEP_DEG = 90.0
+"""Yaw set-point step (deg) of the asymmetric case at the start of the fold: saturates rotors."""
+CHANGE_TOL = 0.01
+"""Relative difference from the default below which an asymmetric-case metric counts as unchanged."""
 
 
 # --------------------------------------------------------------------------------------------
@@ -144,6 +151,33 @@ def paper_scenario(name: str) -> tuple[Any, str]:
     except (ImportError, MorphquadError, FileNotFoundError):
         pass
     return _fallback_scenario(name), "in-code"
+
+
+def asym_scenario(base: Any) -> Any:
+    """The asymmetric case of the paper-literal options, built from ``base`` (``paper-case3``).
+
+    Only arm 1 folds, from 45 to 0 deg, linearly between 7 and 8 s (45 deg/s, the default servo's
+    limit; arms 2-4 stay at 45 deg), so the CoG leaves the centre and Jxy becomes nonzero
+    (NOTES.md section 4). The disturbances (8 sin(2t) on roll and pitch) stay; the set points are
+    the origin, (1, 1, -1) m NED at 3 s, and at 7 s, with the fold, a yaw step of
+    :data:`ASYM_YAW_STEP_DEG` that drives rotors into their limits.
+    """
+    from .morphing import LinearRamp
+    from .references import Setpoints
+
+    yaw = math.radians(ASYM_YAW_STEP_DEG)
+    return base.replace(
+        name="asym-fold",
+        description=(
+            "paper-case3 with only arm 1 folding 45 -> 0 deg between 7 and 8 s (arms 2-4 at "
+            "45 deg), 8 sin(2t) on roll and pitch, set points origin, (1, 1, -1) m NED at 3 s, "
+            f"and a yaw step of {ASYM_YAW_STEP_DEG:g} deg at 7 s (in code, reproduce.asym_scenario)"
+        ),
+        morph=LinearRamp.from_deg([45.0] * 4, [0.0, 45.0, 45.0, 45.0], 7.0, 8.0),
+        reference=Setpoints(
+            [0.0, 3.0, 7.0], [[0.0, 0.0, 0.0], [1.0, 1.0, -1.0], [1.0, 1.0, -1.0]], [0.0, 0.0, yaw]
+        ),
+    )
 
 
 def _canon_signal(sig: Any) -> Any:
@@ -368,6 +402,9 @@ class Report:
         position: Fig. 6-8 metrics (PD+GPI vs PD) per case.
         variants: one row per paper-literal option.
         claims: one verdict per claim (:data:`CLAIMS`).
+        asym_variants: the options of :data:`ASYM_IDS` rerun on the asymmetric case
+            (:func:`asym_scenario`), first row the default, each with its metrics, the differences
+            from the default and a one-sentence ``verdict``.
         runs: label, status and wall time of every run.
         figures: written figure files.
         total_seconds: wall time of :func:`reproduce`.
@@ -383,6 +420,7 @@ class Report:
     runs: list[dict[str, Any]]
     figures: list[Path]
     total_seconds: float = 0.0
+    asym_variants: list[dict[str, Any]] = dataclasses.field(default_factory=list)
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-serialisable form (paths as strings relative to ``out_dir``)."""
@@ -731,6 +769,12 @@ def reproduce(out_dir: str | Path, progress: bool = True, quick: bool = False) -
         base = kicked if vid == "C9" else scen[variant_base]
         jobs.append((f"{variant_base} {vid}", fn(base), own[variant_base]))
 
+    asym = asym_scenario(scen[variant_base])
+    vfn = {vid: fn for vid, _, fn, _ in variants}
+    jobs.append(("asym-fold GPI", asym, own[variant_base]))
+    for vid in ASYM_IDS:
+        jobs.append((f"asym-fold {vid}", vfn[vid](asym), own[variant_base]))
+
     prog = _Progress(len(jobs), progress)
     results: dict[str, Any] = {}
     runs: list[dict[str, Any]] = []
@@ -846,6 +890,20 @@ def reproduce(out_dir: str | Path, progress: bool = True, quick: bool = False) -
                 },
             )
 
+    change_of = {vid: w for vid, w, _, _ in variants}
+    asym_base = _asym_metrics(results["asym-fold GPI"])
+    asym_rows: list[dict[str, Any]] = [
+        {"id": "default", "change": "none: the library defaults", **asym_base}
+    ]
+    for vid in ASYM_IDS:
+        row = _asym_metrics(results[f"asym-fold {vid}"])
+        asym_rows.append(
+            {"id": vid, "change": change_of[vid], **row, **_asym_compare(vid, row, asym_base)}
+        )
+    asym_rows[0]["verdict"] = "reference"
+    scen["asym-fold"] = asym
+    source["asym-fold"] = "in-code"
+
     claims = _claims(est, position, steps, noise)
 
     # ---- figures ----
@@ -883,6 +941,7 @@ def reproduce(out_dir: str | Path, progress: bool = True, quick: bool = False) -
         estimation=estimation,
         position=position,
         variants=vrows,
+        asym_variants=asym_rows,
         claims=claims,
         runs=runs,
         figures=figs,
@@ -955,6 +1014,90 @@ def _variant_metrics(res: Any, channels: list[int]) -> dict[str, Any]:
         "oscillation_after_3s_m": p.get("oscillation_after_3s"),
         "gpi_estimation_rms_error": est_rms,
         **a,
+    }
+
+
+_ASYM_METRICS: tuple[tuple[str, str, str], ...] = (
+    ("cog_max_m", "peak CoG offset", "m"),
+    ("jxy_max_kgm2", "peak |Jxy|", "kg m^2"),
+    ("position_rmse_m", "position RMSE", "m"),
+    ("position_peak_after_3s_m", "peak position error after 3 s", "m"),
+    ("attitude_peak_error_deg", "peak roll/pitch error", "deg"),
+    ("saturated_s", "time in saturation", "s"),
+)
+
+
+def _asym_metrics(res: Any) -> dict[str, Any]:
+    """Metrics of one asymmetric-case run: CoG offset and |Jxy| (logged ``cog``, ``inertia``),
+    position RMSE and peak error after 3 s, roll/pitch peak error against the attitude set point,
+    time with any rotor at a limit (logged ``saturated``), status."""
+    p = position_metrics(res)
+    t = res.t
+    if len(t) < 2:
+        return {"status": res.status.name, "t_end": p["t_end"]} | {
+            k: None for k, _, _ in _ASYM_METRICS
+        }
+    dt = float(np.median(np.diff(t)))
+    att = np.rad2deg(np.abs(res["euler"][:, :2] - res["attitude_sp"][:, :2]))
+    return {
+        "status": res.status.name,
+        "t_end": p["t_end"],
+        "cog_max_m": float(np.linalg.norm(res["cog"], axis=1).max()),
+        "jxy_max_kgm2": float(np.abs(res["inertia"][:, 0, 1]).max()),
+        "position_rmse_m": p.get("rmse"),
+        "position_peak_after_3s_m": p.get("peak_after_3s"),
+        "attitude_peak_error_deg": float(att.max()),
+        "saturated_s": float(np.any(res["saturated"], axis=1).sum() * dt),
+    }
+
+
+def _asym_compare(vid: str, row: dict[str, Any], base: dict[str, Any]) -> dict[str, Any]:
+    """Relative differences of ``row`` from the default ``base`` and a one-sentence verdict.
+
+    ``model_changed``: the CoG offset or |Jxy| differs by more than :data:`CHANGE_TOL`;
+    ``outcome_changed``: the status, position, attitude or saturation metrics do.
+    """
+    diffs: dict[str, float | None] = {}
+    model: list[str] = []
+    outcome: list[str] = []
+    for k, name, unit in _ASYM_METRICS:
+        v, b = row.get(k), base.get(k)
+        if v is None or b is None:
+            diffs[k] = None
+            continue
+        d = (v - b) / abs(b) if abs(b) > 1e-12 else (0.0 if abs(v) <= 1e-12 else math.inf)
+        diffs[k] = d if math.isfinite(d) else None
+        if abs(d) > CHANGE_TOL:
+            rel = f"{100 * d:+.0f} %" if math.isfinite(d) else "from 0"
+            text = f"{name} {_fmt(v, unit)} vs {_fmt(b, unit)} ({rel})"
+            (model if k in ("cog_max_m", "jxy_max_kgm2") else outcome).append(text)
+    early = row["status"] != base["status"]
+    if early:
+        outcome.insert(
+            0,
+            f"the run ends {row['status']} at t = {row['t_end']:.3g} s (default {base['status']})",
+        )
+        model = []  # cut short: its CoG and Jxy only cover part of the fold
+    tol = f"{100 * CHANGE_TOL:g} %"
+    if outcome:
+        verdict = f"{vid} changes the result on the asymmetric case: " + "; ".join(outcome)
+        verdict += f"; model: {'; '.join(model)}." if model else "."
+    elif model:
+        verdict = (
+            f"{vid} changes the model ({'; '.join(model)}) but not the closed-loop result: "
+            f"position, attitude and saturation time within {tol} of the default."
+        )
+    else:
+        verdict = (
+            f"{vid} does not change the result on the asymmetric case: every metric within "
+            f"{tol} of the default."
+        )
+    return {
+        "relative_change": diffs,
+        "model_changed": bool(model),
+        "outcome_changed": bool(outcome),
+        "changed": bool(model or outcome),
+        "verdict": verdict,
     }
 
 
@@ -1070,6 +1213,33 @@ def render_markdown(report: Report, descriptions: dict[str, str] | None = None) 
             f"{_fmt(v['yaw_peak_error_deg'], 'deg')} | {_fmt(v['max_tilt_deg'], 'deg')} |"
         )
     a("")
+    if report.asym_variants:
+        a("## Paper-literal options on an asymmetric case\n")
+        a(
+            "On the paper's mirror-symmetric morph the CoG stays at the centre, Jxy = 0, no motor "
+            "crosses an axis and no rotor saturates, so C5, C6, C8, C11, C12 and C14 hardly show "
+            "above. Here the same options run on `asym-fold`: only arm 1 folds 45 -> 0 deg between "
+            "7 and 8 s (45 deg/s, the servo limit), 8 sin(2t) on roll and pitch, a step to "
+            f"(1, 1, -1) m at 3 s and a {ASYM_YAW_STEP_DEG:g} deg yaw step at 7 s. Roll/pitch "
+            "error against the attitude set point; saturation = any rotor at a speed limit.\n"
+        )
+        a(
+            "| Option | What changed | Status | Peak CoG offset | Peak abs(Jxy) | Position RMSE | "
+            "Peak position error after 3 s | Peak roll/pitch error | Time in saturation |"
+        )
+        a("|---|---|---|---|---|---|---|---|---|")
+        for v in report.asym_variants:
+            st = v["status"] if v["status"] == "SUCCESS" else f"{v['status']} at {v['t_end']:.3g} s"
+            a(
+                f"| {v['id']} | {v['change']} | {st} | {_fmt(v['cog_max_m'], 'm')} | "
+                f"{_fmt(v['jxy_max_kgm2'], 'kg m^2')} | {_fmt(v['position_rmse_m'], 'm')} | "
+                f"{_fmt(v['position_peak_after_3s_m'], 'm')} | "
+                f"{_fmt(v['attitude_peak_error_deg'], 'deg')} | {_fmt(v['saturated_s'], 's')} |"
+            )
+        a("")
+        for v in report.asym_variants[1:]:
+            a(f"- {v['verdict']}")
+        a("")
     a("## Scenarios and runs\n")
     for n, src in report.scenarios.items():
         desc = (descriptions or {}).get(n, "")
