@@ -1,4 +1,4 @@
-"""Tests of the figures (plotting.py) and of ``morphquad reproduce`` (reproduce.py)."""
+"""Tests of the figures (plotting.py) and of ``morphquad reproduce`` (the reproduce package)."""
 
 from __future__ import annotations
 

@@ -104,7 +104,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("scenario", help="scenario name or TOML file")
     r.add_argument("--out", default=None, help="output folder (result .nc, .csv, figures)")
     r.add_argument("--plot", action="store_true", help="write figures (PNG and SVG)")
-    # -- reproduce (reproduce.py)
+    # -- reproduce (reproduce/)
     rp = sub.add_parser("reproduce", help="reproduce every result of the paper")
     rp.add_argument("--out", default="reproduce-out", help="output folder")
     rp.add_argument("--no-progress", action="store_true", help="no progress display")
