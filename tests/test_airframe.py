@@ -563,3 +563,11 @@ def test_config_error_is_value_error():
     # errors.py: ConfigError subclasses ValueError so generic handlers catch it
     with pytest.raises(ValueError):
         mq.load_airframe("no-such-preset")
+
+
+def test_arm_angles_of_the_wrong_shape_are_refused():
+    # Source: the API contract, arm angles have shape (..., 4); the error names the parameter.
+    af = mq.load_airframe("default")
+    for fn in (mq.mass_properties, mq.rotor_positions, mq.effectiveness_matrix):
+        with pytest.raises(mq.ConfigError, match=r"arm_angles.*\(\.\.\., 4\)"):
+            fn(af, jnp.zeros(3))

@@ -153,7 +153,15 @@ class MassProperties(eqx.Module):
 
 def arm_directions(arm_angles: ArrayLike) -> Array:
     """Unit arm directions ``u_i`` in the body frame, shape (..., 4, 3) (paper Eq. 3)."""
-    heading = jnp.asarray(HEADING0) - jnp.asarray(arm_angles)
+    theta = jnp.asarray(arm_angles)
+    if theta.shape[-1:] != (4,):
+        raise ConfigError(
+            "arm_angles",
+            tuple(theta.shape),
+            "shape (..., 4): one angle per arm, in rad",
+            "pass theta_1..theta_4 (e.g. jnp.deg2rad(jnp.array([45.0] * 4)) for the X shape)",
+        )
+    heading = jnp.asarray(HEADING0) - theta
     return jnp.stack([jnp.cos(heading), jnp.sin(heading), jnp.zeros_like(heading)], -1)
 
 
