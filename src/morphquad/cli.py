@@ -91,7 +91,7 @@ def build_parser() -> argparse.ArgumentParser:
     """The ``morphquad`` argument parser (each subcommand's block belongs to its module)."""
     p = argparse.ArgumentParser(prog="morphquad", description=__doc__)
     sub = p.add_subparsers(dest="command", required=True)
-    # -- airframe (airframe.py)
+    # -- airframe (airframe/)
     a = sub.add_parser("airframe", help="mass properties and allocation of an airframe")
     a.add_argument("airframe", nargs="?", default="default", help="preset name or TOML file")
     a.add_argument("--arms-deg", nargs=4, type=float, metavar=("A1", "A2", "A3", "A4"))

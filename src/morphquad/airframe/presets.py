@@ -1,277 +1,29 @@
-"""Airframe parameters, presets, geometry and mass properties from the arm angles.
+"""Airframe presets: the TOML schema, loading, validation and reachable-shape checks.
 
-The vehicle is a body with four arms on servo hinges (paper section 2.2, Eq. 3-10). Arm ``i``
-rotates about the body z axis at its hinge; ``theta_i`` (rad) is the paper's arm angle. The arm
-direction in the body frame (FRD) is, from Eq. 3:
-
-=====  =========================  =====================
-motor  direction ``u_i(theta)``    heading ``psi_i``
-=====  =========================  =====================
-1      ``( cos t, -sin t, 0)``     ``-t``
-2      ``( sin t,  cos t, 0)``     ``pi/2 - t``
-3      ``(-cos t,  sin t, 0)``     ``pi - t``
-4      ``(-sin t, -cos t, 0)``     ``-pi/2 - t``
-=====  =========================  =====================
-
-so ``theta = 45 deg`` on every arm is the X shape (motor 1 front-left at (+x, -y)) and
-``theta = (0, 90, 0, 90) deg`` is the H shape. The motor sits at ``hinge_i + l u_i`` and the arm's
-CoG at ``hinge_i + l1 u_i`` (NOTES.md C4). The arm inertia is rotated by its heading
-(NOTES.md C5) and the parallel-axis tensor is the full ``m (|d|^2 I - d d^T)`` (C6); the paper's
-variants are the static options ``arm_rotation="paper"``, ``inertia_model="diagonal"`` and
-``motor_offset="paper"``.
+The built-in presets live in ``src/morphquad/presets/`` (read through
+``importlib.resources.files("morphquad") / "presets"``); :func:`list_airframes` names them and
+:func:`load_airframe` loads one by name or from a TOML file.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import tomllib
 from importlib import resources
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any
 
-import equinox as eqx
-import jax
 import jax.numpy as jnp
 import numpy as np
 from jax import Array
-from jax.typing import ArrayLike
 
-from .errors import ConfigError, unknown_key_error
-from .frames import rot_z
+from ..errors import ConfigError, unknown_key_error
+from .geometry import mass_properties, rotor_positions
+from .model import HINGE_SIGNS, Airframe, _check_options
 
-HEADING0 = np.array([0.0, np.pi / 2, np.pi, -np.pi / 2])
-"""Arm heading (rad, about body z) of arm ``i`` at ``theta_i = 0``; heading = HEADING0 - theta."""
-HINGE_SIGNS = np.array([[1.0, -1.0], [1.0, 1.0], [-1.0, 1.0], [-1.0, -1.0]])
-"""Quadrant of each hinge: (+h, -h), (+h, +h), (-h, +h), (-h, -h) (NOTES.md section 3)."""
-
-
-class Airframe(eqx.Module):
-    """Physical parameters of a morphing quadrotor (SI units, FRD body frame).
-
-    Numeric fields are arrays, so a batch of airframes can be built with ``jax.vmap`` or by
-    stacking. Use :func:`load_airframe` or :func:`airframe_from_dict` to build one with
-    validation; the constructor itself does not validate.
-
-    Attributes:
-        hinge_b: hinge positions (m), shape (4, 3); z is the per-arm height offset.
-        motor_distance: ``l``, hinge to motor axis (m), shape (4,).
-        arm_cog_distance: ``l1``, hinge to arm CoG (m), shape (4,).
-        body_mass: body mass (kg), scalar.
-        body_cog_b: body CoG (m), shape (3,).
-        body_inertia: body inertia about its CoG, body axes (kg m^2), shape (3, 3).
-        arm_mass: arm masses (kg), shape (4,).
-        arm_inertia: arm inertia about its CoG in arm axes (x along the arm), principal
-            moments (kg m^2), shape (4, 3).
-        motor_mass: motor + propeller masses (kg), shape (4,).
-        motor_inertia: motor inertia about its CoG, body-parallel axes, principal moments
-            (kg m^2), shape (4, 3).
-        thrust_coefficient: ``c_t`` (N / (rad/s)^2), scalar.
-        torque_coefficient: ``c_m`` (N m / (rad/s)^2), scalar.
-        thrust_efficiency: per-rotor factor on ``c_t`` (1 = nominal), shape (4,).
-        yaw_sign: sign of each rotor's reaction torque about body z, shape (4,).
-        rotor_speed_min, rotor_speed_max: rotor speed limits (rad/s).
-        rotor_time_constant: first-order rotor lag (s); 0 = instantaneous.
-        servo_rate_max: arm rate limit (rad/s).
-        servo_time_constant: first-order servo lag (s); 0 = pure rate limit.
-        arm_min, arm_max: arm angle limits (rad).
-        name: preset name (static).
-        inertia_model: ``"full"`` parallel-axis tensor or the paper's ``"diagonal"`` (static).
-        arm_rotation: ``"heading"`` (correct) or the paper's ``"paper"`` Rz(theta_i) (static).
-        motor_offset: ``"l"`` (motor at ``l``) or the paper's ``"paper"`` (motor at ``l1``) (static).
-    """
-
-    hinge_b: Array
-    motor_distance: Array
-    arm_cog_distance: Array
-    body_mass: Array
-    body_cog_b: Array
-    body_inertia: Array
-    arm_mass: Array
-    arm_inertia: Array
-    motor_mass: Array
-    motor_inertia: Array
-    thrust_coefficient: Array
-    torque_coefficient: Array
-    thrust_efficiency: Array
-    yaw_sign: Array
-    rotor_speed_min: Array
-    rotor_speed_max: Array
-    rotor_time_constant: Array
-    servo_rate_max: Array
-    servo_time_constant: Array
-    arm_min: Array
-    arm_max: Array
-    name: str = eqx.field(static=True, default="custom")
-    inertia_model: Literal["full", "diagonal"] = eqx.field(static=True, default="full")
-    arm_rotation: Literal["heading", "paper"] = eqx.field(static=True, default="heading")
-    motor_offset: Literal["l", "paper"] = eqx.field(static=True, default="l")
-
-    def with_options(self, **options: Any) -> Airframe:
-        """Return a copy with other model options or parameters (``dataclasses.replace``)."""
-        valid = {f.name for f in dataclasses.fields(self)}
-        for key in options:
-            if key not in valid:
-                raise unknown_key_error(key, valid, "Airframe")
-        _check_options(options)
-        return dataclasses.replace(self, **options)
-
-    @property
-    def total_mass(self) -> Array:
-        """Total mass (kg); it does not depend on the arm angles."""
-        return self.body_mass + jnp.sum(self.arm_mass, -1) + jnp.sum(self.motor_mass, -1)
-
-    @property
-    def span(self) -> Array:
-        """A length scale of the vehicle (m): hinge offset plus motor distance, averaged."""
-        return jnp.mean(jnp.linalg.norm(self.hinge_b[..., :2], axis=-1) + self.motor_distance, -1)
-
-
-def _check_options(options: dict[str, Any]) -> None:
-    allowed = {
-        "inertia_model": ("full", "diagonal"),
-        "arm_rotation": ("heading", "paper"),
-        "motor_offset": ("l", "paper"),
-    }
-    for key, values in allowed.items():
-        if key in options and options[key] not in values:
-            raise ConfigError(key, options[key], f"one of {values}")
-
-
-class MassProperties(eqx.Module):
-    """Mass properties of the whole vehicle for given arm angles.
-
-    Attributes:
-        mass: total mass (kg), shape (...).
-        cog: centre of gravity in the body frame (m), shape (..., 3).
-        inertia: inertia tensor about the CoG, body axes (kg m^2), shape (..., 3, 3).
-    """
-
-    mass: Array
-    cog: Array
-    inertia: Array
-
-
-def arm_directions(arm_angles: ArrayLike) -> Array:
-    """Unit arm directions ``u_i`` in the body frame, shape (..., 4, 3) (paper Eq. 3)."""
-    theta = jnp.asarray(arm_angles)
-    if theta.shape[-1:] != (4,):
-        raise ConfigError(
-            "arm_angles",
-            tuple(theta.shape),
-            "shape (..., 4): one angle per arm, in rad",
-            "pass theta_1..theta_4 (e.g. jnp.deg2rad(jnp.array([45.0] * 4)) for the X shape)",
-        )
-    heading = jnp.asarray(HEADING0) - theta
-    return jnp.stack([jnp.cos(heading), jnp.sin(heading), jnp.zeros_like(heading)], -1)
-
-
-def rotor_positions(airframe: Airframe, arm_angles: ArrayLike) -> Array:
-    """Rotor (motor) positions in the body frame (m), shape (..., 4, 3) (paper Eq. 3).
-
-    Args:
-        airframe: the vehicle.
-        arm_angles: ``theta_i`` (rad), shape (..., 4).
-    """
-    dist = (
-        airframe.arm_cog_distance if airframe.motor_offset == "paper" else airframe.motor_distance
-    )
-    return airframe.hinge_b + dist[..., None] * arm_directions(arm_angles)
-
-
-def arm_cog_positions(airframe: Airframe, arm_angles: ArrayLike) -> Array:
-    """Arm CoG positions in the body frame (m), shape (..., 4, 3) (paper Eq. 4)."""
-    return airframe.hinge_b + airframe.arm_cog_distance[..., None] * arm_directions(arm_angles)
-
-
-def _arm_inertias(airframe: Airframe, arm_angles: Array) -> Array:
-    """Arm inertias about their own CoG in body axes, shape (..., 4, 3, 3) (paper Eq. 9)."""
-    angle = arm_angles if airframe.arm_rotation == "paper" else jnp.asarray(HEADING0) - arm_angles
-    rot = rot_z(angle)
-    diag = airframe.arm_inertia[..., :, :, None] * jnp.eye(3)
-    return rot @ diag @ jnp.swapaxes(rot, -1, -2)
-
-
-def _parallel_axis(mass: Array, d: Array, diagonal: bool) -> Array:
-    """Steiner term ``m (|d|^2 I - d d^T)`` (kg m^2) for offsets ``d`` (..., 3)."""
-    full = mass[..., None, None] * (
-        jnp.sum(d * d, -1)[..., None, None] * jnp.eye(3) - d[..., :, None] * d[..., None, :]
-    )
-    if diagonal:
-        return full * jnp.eye(3)
-    return full
-
-
-def mass_properties(airframe: Airframe, arm_angles: ArrayLike) -> MassProperties:
-    """Mass, CoG and inertia about the CoG for given arm angles (paper Eq. 6 and 10).
-
-    Args:
-        airframe: the vehicle.
-        arm_angles: ``theta_i`` (rad), shape (..., 4).
-
-    Returns:
-        :class:`MassProperties` with leading shape ``...``.
-    """
-    theta = jnp.asarray(arm_angles, dtype=airframe.body_mass.dtype)
-    r_motor = rotor_positions(airframe, theta)
-    r_arm = arm_cog_positions(airframe, theta)
-    m_total = airframe.total_mass
-    first_moment = (
-        airframe.body_mass * airframe.body_cog_b
-        + jnp.sum(airframe.arm_mass[..., None] * r_arm, -2)
-        + jnp.sum(airframe.motor_mass[..., None] * r_motor, -2)
-    )
-    cog = first_moment / m_total
-    diagonal = airframe.inertia_model == "diagonal"
-    cog_b = cog[..., None, :]
-    inertia = (
-        airframe.body_inertia
-        + _parallel_axis(airframe.body_mass, airframe.body_cog_b - cog, diagonal)
-        + jnp.sum(_arm_inertias(airframe, theta), -3)
-        + jnp.sum(_parallel_axis(airframe.arm_mass, r_arm - cog_b, diagonal), -3)
-        + jnp.sum(airframe.motor_inertia[..., :, :, None] * jnp.eye(3), -3)
-        + jnp.sum(_parallel_axis(airframe.motor_mass, r_motor - cog_b, diagonal), -3)
-    )
-    mass = jnp.broadcast_to(m_total, theta.shape[:-1])
-    return MassProperties(mass=mass, cog=cog, inertia=inertia)
-
-
-def inertia_rate(airframe: Airframe, arm_angles: ArrayLike, arm_rates: ArrayLike) -> Array:
-    """Time derivative of the inertia about the CoG, ``dJ/dt`` (kg m^2/s), shape (..., 3, 3).
-
-    Computed exactly by forward-mode autodiff along the arm rates (rad/s, shape (..., 4)).
-    """
-    theta = jnp.asarray(arm_angles, dtype=airframe.body_mass.dtype)
-    rates = jnp.asarray(arm_rates, dtype=theta.dtype)
-    _, dj = jax.jvp(lambda a: mass_properties(airframe, a).inertia, (theta,), (rates,))
-    return dj
-
-
-def internal_angular_momentum(
-    airframe: Airframe, arm_angles: ArrayLike, arm_rates: ArrayLike
-) -> Array:
-    """Angular momentum of the arms and motors moving relative to the body (N m s), shape (..., 3).
-
-    About the CoG, body axes: ``sum m_p d_p x d_p' + sum J_arm,i (-theta_i') e_z``, where
-    ``d_p`` is each part's offset from the CoG. The motors translate with the arm but keep
-    body-parallel axes (paper Eq. 8), so only their translation counts.
-    """
-    theta = jnp.asarray(arm_angles, dtype=airframe.body_mass.dtype)
-    rates = jnp.asarray(arm_rates, dtype=theta.dtype)
-
-    def offsets(a: Array) -> tuple[Array, Array]:
-        cog = mass_properties(airframe, a).cog[..., None, :]
-        return arm_cog_positions(airframe, a) - cog, rotor_positions(airframe, a) - cog
-
-    (d_arm, d_mot), (v_arm, v_mot) = jax.jvp(offsets, (theta,), (rates,))
-    h = jnp.sum(airframe.arm_mass[..., None] * jnp.cross(d_arm, v_arm), -2)
-    h = h + jnp.sum(airframe.motor_mass[..., None] * jnp.cross(d_mot, v_mot), -2)
-    spin = jnp.stack([jnp.zeros_like(rates), jnp.zeros_like(rates), -rates], -1)
-    h_arm_spin = jnp.einsum("...ijk,...ik->...j", _arm_inertias(airframe, theta), spin)
-    return h + h_arm_spin
-
+__all__ = ["airframe_from_dict", "list_airframes", "load_airframe"]
 
 # --------------------------------------------------------------------------------------------
-# Presets and validation
+# Schema
 
 
 _SCHEMA: dict[str, dict[str, str]] = {

@@ -1,0 +1,116 @@
+"""The :class:`Airframe` module, its static model options and the arm-layout constants.
+
+``HEADING0`` is the arm heading at ``theta_i = 0`` (heading = HEADING0 - theta) and
+``HINGE_SIGNS`` the quadrant of each hinge; see :mod:`morphquad.airframe` for the arm geometry.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any, Literal
+
+import equinox as eqx
+import jax.numpy as jnp
+import numpy as np
+from jax import Array
+
+from ..errors import ConfigError, unknown_key_error
+
+__all__ = ["HEADING0", "HINGE_SIGNS", "Airframe"]
+
+HEADING0 = np.array([0.0, np.pi / 2, np.pi, -np.pi / 2])
+"""Arm heading (rad, about body z) of arm ``i`` at ``theta_i = 0``; heading = HEADING0 - theta."""
+HINGE_SIGNS = np.array([[1.0, -1.0], [1.0, 1.0], [-1.0, 1.0], [-1.0, -1.0]])
+"""Quadrant of each hinge: (+h, -h), (+h, +h), (-h, +h), (-h, -h) (NOTES.md section 3)."""
+
+
+class Airframe(eqx.Module):
+    """Physical parameters of a morphing quadrotor (SI units, FRD body frame).
+
+    Numeric fields are arrays, so a batch of airframes can be built with ``jax.vmap`` or by
+    stacking. Use :func:`load_airframe` or :func:`airframe_from_dict` to build one with
+    validation; the constructor itself does not validate.
+
+    Attributes:
+        hinge_b: hinge positions (m), shape (4, 3); z is the per-arm height offset.
+        motor_distance: ``l``, hinge to motor axis (m), shape (4,).
+        arm_cog_distance: ``l1``, hinge to arm CoG (m), shape (4,).
+        body_mass: body mass (kg), scalar.
+        body_cog_b: body CoG (m), shape (3,).
+        body_inertia: body inertia about its CoG, body axes (kg m^2), shape (3, 3).
+        arm_mass: arm masses (kg), shape (4,).
+        arm_inertia: arm inertia about its CoG in arm axes (x along the arm), principal
+            moments (kg m^2), shape (4, 3).
+        motor_mass: motor + propeller masses (kg), shape (4,).
+        motor_inertia: motor inertia about its CoG, body-parallel axes, principal moments
+            (kg m^2), shape (4, 3).
+        thrust_coefficient: ``c_t`` (N / (rad/s)^2), scalar.
+        torque_coefficient: ``c_m`` (N m / (rad/s)^2), scalar.
+        thrust_efficiency: per-rotor factor on ``c_t`` (1 = nominal), shape (4,).
+        yaw_sign: sign of each rotor's reaction torque about body z, shape (4,).
+        rotor_speed_min, rotor_speed_max: rotor speed limits (rad/s).
+        rotor_time_constant: first-order rotor lag (s); 0 = instantaneous.
+        servo_rate_max: arm rate limit (rad/s).
+        servo_time_constant: first-order servo lag (s); 0 = pure rate limit.
+        arm_min, arm_max: arm angle limits (rad).
+        name: preset name (static).
+        inertia_model: ``"full"`` parallel-axis tensor or the paper's ``"diagonal"`` (static).
+        arm_rotation: ``"heading"`` (correct) or the paper's ``"paper"`` Rz(theta_i) (static).
+        motor_offset: ``"l"`` (motor at ``l``) or the paper's ``"paper"`` (motor at ``l1``) (static).
+    """
+
+    hinge_b: Array
+    motor_distance: Array
+    arm_cog_distance: Array
+    body_mass: Array
+    body_cog_b: Array
+    body_inertia: Array
+    arm_mass: Array
+    arm_inertia: Array
+    motor_mass: Array
+    motor_inertia: Array
+    thrust_coefficient: Array
+    torque_coefficient: Array
+    thrust_efficiency: Array
+    yaw_sign: Array
+    rotor_speed_min: Array
+    rotor_speed_max: Array
+    rotor_time_constant: Array
+    servo_rate_max: Array
+    servo_time_constant: Array
+    arm_min: Array
+    arm_max: Array
+    name: str = eqx.field(static=True, default="custom")
+    inertia_model: Literal["full", "diagonal"] = eqx.field(static=True, default="full")
+    arm_rotation: Literal["heading", "paper"] = eqx.field(static=True, default="heading")
+    motor_offset: Literal["l", "paper"] = eqx.field(static=True, default="l")
+
+    def with_options(self, **options: Any) -> Airframe:
+        """Return a copy with other model options or parameters (``dataclasses.replace``)."""
+        valid = {f.name for f in dataclasses.fields(self)}
+        for key in options:
+            if key not in valid:
+                raise unknown_key_error(key, valid, "Airframe")
+        _check_options(options)
+        return dataclasses.replace(self, **options)
+
+    @property
+    def total_mass(self) -> Array:
+        """Total mass (kg); it does not depend on the arm angles."""
+        return self.body_mass + jnp.sum(self.arm_mass, -1) + jnp.sum(self.motor_mass, -1)
+
+    @property
+    def span(self) -> Array:
+        """A length scale of the vehicle (m): hinge offset plus motor distance, averaged."""
+        return jnp.mean(jnp.linalg.norm(self.hinge_b[..., :2], axis=-1) + self.motor_distance, -1)
+
+
+def _check_options(options: dict[str, Any]) -> None:
+    allowed = {
+        "inertia_model": ("full", "diagonal"),
+        "arm_rotation": ("heading", "paper"),
+        "motor_offset": ("l", "paper"),
+    }
+    for key, values in allowed.items():
+        if key in options and options[key] not in values:
+            raise ConfigError(key, options[key], f"one of {values}")
