@@ -96,7 +96,7 @@ def build_parser() -> argparse.ArgumentParser:
     a.add_argument("airframe", nargs="?", default="default", help="preset name or TOML file")
     a.add_argument("--arms-deg", nargs=4, type=float, metavar=("A1", "A2", "A3", "A4"))
     a.add_argument("--json", action="store_true", help="machine-readable output")
-    # -- list / check / run (scenario.py, runner.py)
+    # -- list / check / run (scenario/, runner.py)
     sub.add_parser("list", help="built-in airframes and scenarios")
     c = sub.add_parser("check", help="validate a scenario file without running it")
     c.add_argument("scenario", help="scenario name or TOML file")

@@ -1,240 +1,65 @@
-"""Scenario files: load, validate and list the TOML descriptions of a simulation case.
+"""Scenario building: :func:`scenario_from_dict` and the builder of each section.
 
-A scenario file is a TOML document in the layout of ``src/morphquad/scenarios/*.toml``; every key,
-unit and default is listed in ``docs/scenario-reference.md``. Degrees appear only at this boundary,
-in keys ending in ``_deg`` (and ``_deg_s``); the :class:`~morphquad.sim.Scenario` built from a file
-holds SI units only (m, s, rad, rad/s).
-
-Validation follows the airframe loader: an unknown key is rejected with the closest valid key
-suggested, and a wrong type or value, or a missing required key, raises
-:class:`~morphquad.errors.ConfigError` naming the dotted field (e.g. ``controller.observer.kind``),
-the value received, what was expected and the file it came from. :func:`check_scenario` also
-designs the observers and the controller (``morphquad.sim.build_model``), so that an unstable
-observer design is reported without running anything.
+Every builder validates its table (unknown keys, types, values) and converts degrees to SI units.
 """
 
 from __future__ import annotations
 
 import math
-import tomllib
-from collections.abc import Mapping, Sequence
-from importlib import resources
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from .airframe import Airframe, airframe_from_dict, load_airframe
-from .disturbances import (
+from ..airframe import Airframe, airframe_from_dict, load_airframe
+from ..disturbances import (
     DEFAULT_DRAG_COEFFS,
     AbstractSignal,
     ChannelDisturbance,
     ForceTorque,
     Wind,
-    Zero,
     signal_from_config,
     wind_from_config,
 )
-from .errors import ConfigError, MorphquadError, ObserverDesignError, unknown_key_error
-from .morphing import AbstractMorphSchedule, schedule_from_config
-from .plant import PlantOptions
-from .references import AbstractReference, Circle, Setpoints, Waypoints
-from .sim import (
+from ..errors import ConfigError, unknown_key_error
+from ..morphing import AbstractMorphSchedule, schedule_from_config
+from ..plant import PlantOptions
+from ..references import AbstractReference, Circle, Setpoints, Waypoints
+from ..sim import (
     ControllerConfig,
     DivergenceLimits,
     InitialConditions,
     ObserverConfig,
     Scenario,
     SensorNoise,
-    build_model,
+)
+from .schema import (
+    _CONTROLLER,
+    _CONTROLLER_ENUMS,
+    _CONTROLLER_NUMBERS,
+    _INITIAL,
+    _LIMITS,
+    _NOISE,
+    _OBSERVER,
+    _OBSERVER_ENUMS,
+    _PLANT,
+    _REFERENCE,
+    _TOP,
+    _boolean,
+    _deg3,
+    _enum,
+    _integer,
+    _number,
+    _numbers,
+    _require,
+    _string,
+    _table,
+    _vec3,
+    _vector,
 )
 
-__all__ = [
-    "check_scenario",
-    "list_scenarios",
-    "load_scenario",
-    "scenario_from_dict",
-    "scenario_summary",
-]
-
-# --------------------------------------------------------------------------------------------
-# Schema: section -> known keys. Nested tables are validated by their own builders.
-
-_TOP = (
-    "name",
-    "description",
-    "duration",
-    "dt",
-    "plant_substeps",
-    "seed",
-    "airframe",
-    "controller_airframe",
-    "drag_coeffs",
-    "initial",
-    "reference",
-    "morph",
-    "disturbance",
-    "force_torque",
-    "wind",
-    "noise",
-    "controller",
-    "plant",
-    "limits",
-)
-_INITIAL = ("pos_m", "vel_m_s", "euler_deg", "omega_deg_s")
-_REFERENCE = {
-    "setpoints": (("times", "positions_m"), ("yaw_deg",)),
-    "waypoints": (("times", "positions_m"), ("yaw_deg",)),
-    "circle": (("center_m", "radius_m", "period_s"), ("yaw_deg",)),
-}
-_NOISE = ("position_m", "velocity_m_s", "angle_deg", "rate_deg_s")
-_LIMITS = ("position_m", "speed_m_s", "rate_rad_s", "tilt_deg")
-_PLANT = ("inertia_rate", "internal_momentum", "gravity")
-_OBSERVER = (
-    "kind",
-    "extended_states",
-    "bandwidth",
-    "discretization",
-    "gains",
-    "allow_unstable",
-)
-_OBSERVER_ENUMS = {
-    "kind": ("gpi", "eso", "nleso"),
-    "discretization": ("zoh", "euler"),
-    "gains": ("binomial", "paper"),
-}
-_CONTROLLER_ENUMS = {
-    "attitude": ("adrc", "pd"),
-    "position": ("pd", "adrc"),
-    "b_mode": ("inertia", "paper", "nominal"),
-    "rate_source": ("measured", "observer"),
-    "mapping": ("exact", "small_angle"),
-    "allocation": ("prioritized", "unbounded"),
-    "allocation_rows": ("signed", "paper"),
-}
-_CONTROLLER_NUMBERS = ("kp", "kd", "position_kp", "position_kd", "max_tilt_deg")
-_CONTROLLER = (
-    *_CONTROLLER_ENUMS,
-    *_CONTROLLER_NUMBERS,
-    "observer",
-    "position_observer",
-    "monitors",
-)
-
-# --------------------------------------------------------------------------------------------
-# Small typed readers: each names the dotted field in its error.
-
-
-def _dotted(section: str, key: str) -> str:
-    return f"{section}.{key}" if section else key
-
-
-def _table(value: Any, section: str, valid: Sequence[str], source: str | None) -> Mapping[str, Any]:
-    """``value`` as a table with only known keys (the closest valid key is suggested)."""
-    if not isinstance(value, Mapping):
-        raise ConfigError(
-            section, value, f"a table [{section}]", f"write it as a [{section}] table", source
-        )
-    for key in value:
-        if key not in valid:
-            raise unknown_key_error(str(key), valid, section, source)
-    return value
-
-
-def _require(cfg: Mapping[str, Any], key: str, section: str, source: str | None, hint: str) -> Any:
-    if key not in cfg:
-        raise ConfigError(
-            _dotted(section, key),
-            None,
-            "a value (required key missing)",
-            f"add {key} = {hint}" + (f" under [{section}]" if section else ""),
-            source,
-        )
-    return cfg[key]
-
-
-def _number(
-    value: Any,
-    field: str,
-    source: str | None,
-    *,
-    positive: bool = False,
-    nonneg: bool = False,
-    unit: str = "",
-) -> float:
-    u = f" {unit}" if unit else ""
-    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
-        raise ConfigError(field, value, f"a finite number{u}", None, source)
-    if positive and not value > 0:
-        raise ConfigError(field, value, f"a number > 0{u}", None, source)
-    if nonneg and not value >= 0:
-        raise ConfigError(field, value, f"a number >= 0{u}", None, source)
-    return float(value)
-
-
-def _integer(value: Any, field: str, source: str | None, minimum: int) -> int:
-    if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
-        raise ConfigError(field, value, f"an integer >= {minimum}", None, source)
-    return int(value)
-
-
-def _boolean(value: Any, field: str, source: str | None) -> bool:
-    if not isinstance(value, bool):
-        raise ConfigError(field, value, "true or false", None, source)
-    return value
-
-
-def _string(value: Any, field: str, source: str | None) -> str:
-    if not isinstance(value, str):
-        raise ConfigError(field, value, "a string", None, source)
-    return value
-
-
-def _enum(value: Any, field: str, choices: Sequence[str], source: str | None) -> str:
-    if not isinstance(value, str) or value not in choices:
-        import difflib
-
-        close = difflib.get_close_matches(str(value), list(choices), n=1, cutoff=0.5)
-        fix = f"did you mean {close[0]!r}?" if close else "use one of the listed values"
-        raise ConfigError(
-            field, value, "one of " + ", ".join(repr(c) for c in choices), fix, source
-        )
-    return value
-
-
-def _vector(
-    value: Any, field: str, source: str | None, n: int = 3, *, nonneg: bool = False
-) -> tuple[float, ...]:
-    ok = isinstance(value, list | tuple) and len(value) == n
-    ok = ok and all(
-        isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v) for v in value
-    )
-    if not ok:
-        raise ConfigError(field, value, f"a list of {n} finite numbers", None, source)
-    if nonneg and min(value) < 0:
-        raise ConfigError(field, value, f"a list of {n} numbers >= 0", None, source)
-    return tuple(float(v) for v in value)
-
-
-def _numbers(value: Any, field: str, source: str | None) -> list[float]:
-    ok = isinstance(value, list | tuple) and len(value) > 0
-    ok = ok and all(
-        isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v) for v in value
-    )
-    if not ok:
-        raise ConfigError(field, value, "a non-empty list of finite numbers", None, source)
-    return [float(v) for v in value]
-
-
-def _deg3(value: Any, field: str, source: str | None) -> tuple[float, float, float]:
-    x, y, z = (math.radians(v) for v in _vector(value, field, source))
-    return (x, y, z)
-
-
-def _vec3(value: Any, field: str, source: str | None) -> tuple[float, float, float]:
-    x, y, z = _vector(value, field, source)
-    return (x, y, z)
-
+__all__ = ["scenario_from_dict"]
 
 # --------------------------------------------------------------------------------------------
 # Sections
@@ -564,168 +389,3 @@ def scenario_from_dict(
         return Scenario(**kw)
     except ConfigError as err:
         raise ConfigError(err.field, err.value, err.expected, err.fix, source) from err
-
-
-def list_scenarios() -> list[str]:
-    """Names of the built-in scenarios (``src/morphquad/scenarios/*.toml``)."""
-    files = resources.files("morphquad") / "scenarios"
-    return sorted(p.name[:-5] for p in files.iterdir() if p.name.endswith(".toml"))
-
-
-def _read(name_or_path: str | Path) -> tuple[str, str, Path | None]:
-    """``(text, source, base_dir)`` of a built-in scenario name or a TOML path."""
-    path = Path(name_or_path)
-    if path.suffix == ".toml" or path.exists() or "/" in str(name_or_path):
-        if not path.is_file():
-            raise ConfigError(
-                "scenario",
-                str(name_or_path),
-                "an existing scenario TOML file or a built-in scenario name",
-                f"built-in scenarios: {', '.join(list_scenarios())}",
-            )
-        return path.read_text(), str(path), path.parent
-    name = str(name_or_path)
-    names = list_scenarios()
-    if name not in names:
-        import difflib
-
-        close = difflib.get_close_matches(name, names, n=1)
-        raise ConfigError(
-            "scenario",
-            name,
-            f"a built-in scenario ({', '.join(names)}) or a .toml path",
-            f"did you mean {close[0]!r}?" if close else None,
-        )
-    res = resources.files("morphquad") / "scenarios" / f"{name}.toml"
-    return res.read_text(), f"scenario {name!r}", None
-
-
-def load_scenario(name_or_path: str | Path) -> Scenario:
-    """Load and validate a built-in scenario (see :func:`list_scenarios`) or a TOML file.
-
-    A relative ``airframe`` path inside the file is resolved against the file's folder.
-
-    Raises:
-        ConfigError: missing file, TOML syntax error, or any invalid key or value.
-    """
-    text, source, base = _read(name_or_path)
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError("file", source, "valid TOML", str(exc), source) from exc
-    return scenario_from_dict(data, source=source, base_dir=base)
-
-
-def _observer_fields(scenario: Scenario) -> list[tuple[str, ObserverConfig]]:
-    ctrl = scenario.controller
-    out: list[tuple[str, ObserverConfig]] = []
-    if ctrl.attitude == "adrc" and isinstance(ctrl.observer, ObserverConfig):
-        out.append(("controller.observer", ctrl.observer))
-    if ctrl.position == "adrc":
-        out.append(("controller.position_observer", ctrl.position_observer))
-    out += [(f"controller.monitors[{i}]", m) for i, m in enumerate(ctrl.monitors)]
-    return out
-
-
-def check_scenario(name_or_path: str | Path | Scenario) -> Scenario:
-    """Validate a scenario without running it: load it and build its model.
-
-    Building the model designs every observer, so an unstable design (for instance the paper's
-    printed gains without ``allow_unstable = true``) is reported here.
-
-    Args:
-        name_or_path: a built-in name, a TOML path, or a :class:`Scenario`.
-
-    Returns:
-        The validated scenario.
-
-    Raises:
-        ConfigError: an invalid file, or an observer design error, naming the observer's field.
-    """
-    sc = name_or_path if isinstance(name_or_path, Scenario) else load_scenario(name_or_path)
-    try:
-        build_model(sc)
-    except ObserverDesignError as err:
-        field = "controller.observer"
-        for name, obs in _observer_fields(sc):
-            try:
-                obs.build(sc.dt)
-            except ObserverDesignError:
-                field = name
-                break
-        raise ConfigError(
-            f"{field}.gains" if "gains:" in str(err) else field,
-            str(err),
-            "a stable observer design",
-            'use gains = "binomial", or allow_unstable = true to reproduce the paper\'s '
-            "printed gains on purpose",
-            sc.name,
-        ) from err
-    except ConfigError:
-        raise
-    except MorphquadError:
-        raise
-    return sc
-
-
-def _observer_label(obs: ObserverConfig) -> str:
-    if obs.kind == "eso":
-        return f"ESO(w0={obs.bandwidth:g})"
-    if obs.kind == "nleso":
-        return f"NLESO(w0={obs.bandwidth:g})"
-    m = 4 if obs.gains == "paper" else obs.extended_states
-    extra = ", paper gains" if obs.gains == "paper" else ""
-    return f"GPI(m={m}, w0={obs.bandwidth:g}{extra})"
-
-
-def _signal_label(sig: AbstractSignal) -> str:
-    return type(sig).__name__.lower()
-
-
-def scenario_summary(sc: Scenario) -> str:
-    """A one-line human-readable summary of a scenario (what ``morphquad check`` prints)."""
-    ctrl = sc.controller
-    rate = 1.0 / sc.dt
-    rate_s = f"{rate / 1000:g} kHz" if rate >= 1000 else f"{rate:g} Hz"
-    if not isinstance(ctrl.attitude, str):
-        att = "custom attitude controllers"
-    elif ctrl.attitude == "adrc":
-        obs = ctrl.observer
-        att = "ADRC+" + (
-            _observer_label(obs) if isinstance(obs, ObserverConfig) else type(obs).__name__
-        )
-    else:
-        att = "PD"
-    att += f" Kp={ctrl.kp:g} Kd={ctrl.kd:g}, b {ctrl.b_mode}"
-    pos_kind = ctrl.position.upper() if isinstance(ctrl.position, str) else "custom"
-    pos = f"position {pos_kind}({ctrl.position_kp:g}, {ctrl.position_kd:g})"
-    parts = [f"{sc.name}, {sc.duration:g} s at {rate_s}", att, pos]
-    if ctrl.monitors:
-        parts.append("monitors " + ", ".join(_observer_label(m) for m in ctrl.monitors))
-    af = sc.airframe.name if sc.airframe is not None else "default"
-    parts.append(f"airframe {af}")
-    if sc.morph is not None:
-        m = sc.morph
-        desc = type(m).__name__
-        t0 = getattr(m, "t0", None)
-        t1 = getattr(m, "t1", None)
-        if t0 is not None and t1 is not None:
-            desc += f" {float(t0):g}-{float(t1):g} s"
-        elif t0 is not None:
-            desc += f" at {float(t0):g} s"
-        parts.append(f"morph {desc}")
-    dist = [
-        f"{ch} {_signal_label(getattr(sc.disturbance, ch))}"
-        for ch in ("roll", "pitch", "yaw")
-        if not isinstance(getattr(sc.disturbance, ch), Zero)
-    ]
-    if dist:
-        parts.append("disturbance " + ", ".join(dist))
-    if sc.wind is not None:
-        parts.append("wind")
-    noise = sc.noise
-    if any(
-        float(np.asarray(getattr(noise, k))) > 0 for k in ("position", "velocity", "angle", "rate")
-    ):
-        parts.append(f"sensor noise (seed {sc.seed})")
-    return "; ".join(parts)

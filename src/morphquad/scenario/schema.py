@@ -1,0 +1,194 @@
+"""Scenario schema: the known keys of each section and the small typed value readers.
+
+Each reader names the dotted field (e.g. ``controller.observer.kind``) in its
+:class:`~morphquad.errors.ConfigError`; the section builders in :mod:`morphquad.scenario.build`
+use them.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+from ..errors import ConfigError, unknown_key_error
+
+__all__: list[str] = []
+
+# --------------------------------------------------------------------------------------------
+# Schema: section -> known keys. Nested tables are validated by their own builders.
+
+_TOP = (
+    "name",
+    "description",
+    "duration",
+    "dt",
+    "plant_substeps",
+    "seed",
+    "airframe",
+    "controller_airframe",
+    "drag_coeffs",
+    "initial",
+    "reference",
+    "morph",
+    "disturbance",
+    "force_torque",
+    "wind",
+    "noise",
+    "controller",
+    "plant",
+    "limits",
+)
+_INITIAL = ("pos_m", "vel_m_s", "euler_deg", "omega_deg_s")
+_REFERENCE = {
+    "setpoints": (("times", "positions_m"), ("yaw_deg",)),
+    "waypoints": (("times", "positions_m"), ("yaw_deg",)),
+    "circle": (("center_m", "radius_m", "period_s"), ("yaw_deg",)),
+}
+_NOISE = ("position_m", "velocity_m_s", "angle_deg", "rate_deg_s")
+_LIMITS = ("position_m", "speed_m_s", "rate_rad_s", "tilt_deg")
+_PLANT = ("inertia_rate", "internal_momentum", "gravity")
+_OBSERVER = (
+    "kind",
+    "extended_states",
+    "bandwidth",
+    "discretization",
+    "gains",
+    "allow_unstable",
+)
+_OBSERVER_ENUMS = {
+    "kind": ("gpi", "eso", "nleso"),
+    "discretization": ("zoh", "euler"),
+    "gains": ("binomial", "paper"),
+}
+_CONTROLLER_ENUMS = {
+    "attitude": ("adrc", "pd"),
+    "position": ("pd", "adrc"),
+    "b_mode": ("inertia", "paper", "nominal"),
+    "rate_source": ("measured", "observer"),
+    "mapping": ("exact", "small_angle"),
+    "allocation": ("prioritized", "unbounded"),
+    "allocation_rows": ("signed", "paper"),
+}
+_CONTROLLER_NUMBERS = ("kp", "kd", "position_kp", "position_kd", "max_tilt_deg")
+_CONTROLLER = (
+    *_CONTROLLER_ENUMS,
+    *_CONTROLLER_NUMBERS,
+    "observer",
+    "position_observer",
+    "monitors",
+)
+
+# --------------------------------------------------------------------------------------------
+# Small typed readers: each names the dotted field in its error.
+
+
+def _dotted(section: str, key: str) -> str:
+    return f"{section}.{key}" if section else key
+
+
+def _table(value: Any, section: str, valid: Sequence[str], source: str | None) -> Mapping[str, Any]:
+    """``value`` as a table with only known keys (the closest valid key is suggested)."""
+    if not isinstance(value, Mapping):
+        raise ConfigError(
+            section, value, f"a table [{section}]", f"write it as a [{section}] table", source
+        )
+    for key in value:
+        if key not in valid:
+            raise unknown_key_error(str(key), valid, section, source)
+    return value
+
+
+def _require(cfg: Mapping[str, Any], key: str, section: str, source: str | None, hint: str) -> Any:
+    if key not in cfg:
+        raise ConfigError(
+            _dotted(section, key),
+            None,
+            "a value (required key missing)",
+            f"add {key} = {hint}" + (f" under [{section}]" if section else ""),
+            source,
+        )
+    return cfg[key]
+
+
+def _number(
+    value: Any,
+    field: str,
+    source: str | None,
+    *,
+    positive: bool = False,
+    nonneg: bool = False,
+    unit: str = "",
+) -> float:
+    u = f" {unit}" if unit else ""
+    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+        raise ConfigError(field, value, f"a finite number{u}", None, source)
+    if positive and not value > 0:
+        raise ConfigError(field, value, f"a number > 0{u}", None, source)
+    if nonneg and not value >= 0:
+        raise ConfigError(field, value, f"a number >= 0{u}", None, source)
+    return float(value)
+
+
+def _integer(value: Any, field: str, source: str | None, minimum: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
+        raise ConfigError(field, value, f"an integer >= {minimum}", None, source)
+    return int(value)
+
+
+def _boolean(value: Any, field: str, source: str | None) -> bool:
+    if not isinstance(value, bool):
+        raise ConfigError(field, value, "true or false", None, source)
+    return value
+
+
+def _string(value: Any, field: str, source: str | None) -> str:
+    if not isinstance(value, str):
+        raise ConfigError(field, value, "a string", None, source)
+    return value
+
+
+def _enum(value: Any, field: str, choices: Sequence[str], source: str | None) -> str:
+    if not isinstance(value, str) or value not in choices:
+        import difflib
+
+        close = difflib.get_close_matches(str(value), list(choices), n=1, cutoff=0.5)
+        fix = f"did you mean {close[0]!r}?" if close else "use one of the listed values"
+        raise ConfigError(
+            field, value, "one of " + ", ".join(repr(c) for c in choices), fix, source
+        )
+    return value
+
+
+def _vector(
+    value: Any, field: str, source: str | None, n: int = 3, *, nonneg: bool = False
+) -> tuple[float, ...]:
+    ok = isinstance(value, list | tuple) and len(value) == n
+    ok = ok and all(
+        isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v) for v in value
+    )
+    if not ok:
+        raise ConfigError(field, value, f"a list of {n} finite numbers", None, source)
+    if nonneg and min(value) < 0:
+        raise ConfigError(field, value, f"a list of {n} numbers >= 0", None, source)
+    return tuple(float(v) for v in value)
+
+
+def _numbers(value: Any, field: str, source: str | None) -> list[float]:
+    ok = isinstance(value, list | tuple) and len(value) > 0
+    ok = ok and all(
+        isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v) for v in value
+    )
+    if not ok:
+        raise ConfigError(field, value, "a non-empty list of finite numbers", None, source)
+    return [float(v) for v in value]
+
+
+def _deg3(value: Any, field: str, source: str | None) -> tuple[float, float, float]:
+    x, y, z = (math.radians(v) for v in _vector(value, field, source))
+    return (x, y, z)
+
+
+def _vec3(value: Any, field: str, source: str | None) -> tuple[float, float, float]:
+    x, y, z = _vector(value, field, source)
+    return (x, y, z)
