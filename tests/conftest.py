@@ -2,11 +2,17 @@
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 import pytest
 from hypothesis import settings
 
 import morphquad as mq  # noqa: F401  (enables float64 before any array is built)
+
+# The command line turns on a persistent compilation cache in the user's home; the suite stays
+# hermetic (tests/test_cli_cache.py checks the cache itself in a temporary folder).
+os.environ.setdefault("MORPHQUAD_CACHE_DIR", "off")
 
 # Small example counts keep the suite fast on two cores; deadline=None because the first
 # example of each test pays for jit compilation.

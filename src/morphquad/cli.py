@@ -131,9 +131,38 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def enable_compilation_cache() -> str | None:
+    """Turn on JAX's persistent compilation cache for the command line.
+
+    A closed-loop model takes seconds to compile; with the cache a second ``morphquad run`` (or
+    ``reproduce``) of the same model structure loads the compiled code instead. The folder is
+    ``$MORPHQUAD_CACHE_DIR`` or ``~/.cache/morphquad/jax``; ``MORPHQUAD_CACHE_DIR=off`` disables
+    it. Returns the folder in use (None when disabled).
+    """
+    import os
+    from pathlib import Path
+
+    import jax
+
+    folder = os.environ.get(
+        "MORPHQUAD_CACHE_DIR", str(Path.home() / ".cache" / "morphquad" / "jax")
+    )
+    if folder.lower() in ("off", "none", "0", ""):
+        return None
+    try:
+        Path(folder).mkdir(parents=True, exist_ok=True)
+    except OSError:
+        return None  # read-only home: run without the cache
+    jax.config.update("jax_compilation_cache_dir", folder)
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
+    return folder
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``morphquad`` command."""
     args = build_parser().parse_args(argv)
+    if args.command in ("run", "reproduce", "montecarlo"):
+        enable_compilation_cache()
     try:
         if args.command == "airframe":
             rep = airframe_report(args.airframe, args.arms_deg)
