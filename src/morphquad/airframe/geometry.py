@@ -14,7 +14,6 @@ from jax import Array
 from jax.typing import ArrayLike
 
 from ..errors import ConfigError
-from ..frames import rot_z
 from .model import HEADING0, Airframe
 
 __all__ = [
@@ -77,9 +76,23 @@ def arm_cog_positions(airframe: Airframe, arm_angles: ArrayLike) -> Array:
 def _arm_inertias(airframe: Airframe, arm_angles: Array) -> Array:
     """Arm inertias about their own CoG in body axes, shape (..., 4, 3, 3) (paper Eq. 9)."""
     angle = arm_angles if airframe.arm_rotation == "paper" else jnp.asarray(HEADING0) - arm_angles
-    rot = rot_z(angle)
-    diag = airframe.arm_inertia[..., :, :, None] * jnp.eye(3)
-    return rot @ diag @ jnp.swapaxes(rot, -1, -2)
+    # Rz(a) diag(i1, i2, i3) Rz(a)^T written out (elementwise, so XLA fuses it; two batched
+    # 3x3 matrix products per call were separate kernels in every simulation step).
+    c, s = jnp.cos(angle), jnp.sin(angle)
+    i1, i2, i3 = (airframe.arm_inertia[..., k] for k in range(3))
+    xx = i1 * c * c + i2 * s * s
+    yy = i1 * s * s + i2 * c * c
+    xy = (i1 - i2) * c * s
+    zero = jnp.zeros_like(xx)
+    zz = jnp.broadcast_to(i3, xx.shape)
+    return jnp.stack(
+        [
+            jnp.stack([xx, xy, zero], -1),
+            jnp.stack([xy, yy, zero], -1),
+            jnp.stack([zero, zero, zz], -1),
+        ],
+        -2,
+    )
 
 
 def _parallel_axis(mass: Array, d: Array, diagonal: bool) -> Array:
