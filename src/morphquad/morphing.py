@@ -27,7 +27,7 @@ from __future__ import annotations
 import abc
 import math
 from collections.abc import Mapping, Sequence
-from typing import Any
+from typing import Any, Self
 
 import equinox as eqx
 import jax
@@ -183,6 +183,11 @@ class _Ramp(AbstractMorphSchedule):
         _check_scalar_time(f"{name}.t1", self.t1)
         _check_order(f"{name}.t1", self.t0, self.t1)
 
+    @classmethod
+    def from_deg(cls, start_deg: _Angles, end_deg: _Angles, t0: float, t1: float) -> Self:
+        """Build from angles in degrees (shape ``(4,)``) and times in s."""
+        return cls(_deg(start_deg), _deg(end_deg), _as_float(t0), _as_float(t1))  # type: ignore[call-arg]
+
     def _phase(self, t: ArrayLike) -> Array:
         """Normalised time s in [0, 1] (clipped), scalar."""
         return jnp.clip((_as_float(t) - self.t0) / (self.t1 - self.t0), 0.0, 1.0)
@@ -204,11 +209,6 @@ class LinearRamp(_Ramp):
     end: Array = eqx.field(converter=_as_float)
     t0: Array = eqx.field(converter=_as_float)
     t1: Array = eqx.field(converter=_as_float)
-
-    @classmethod
-    def from_deg(cls, start_deg: _Angles, end_deg: _Angles, t0: float, t1: float) -> LinearRamp:
-        """Build from angles in degrees (shape ``(4,)``) and times in s."""
-        return cls(_deg(start_deg), _deg(end_deg), _as_float(t0), _as_float(t1))
 
     def __call__(self, t: ArrayLike) -> Array:
         return self.start + (self.end - self.start) * self._phase(t)
@@ -238,11 +238,6 @@ class QuinticRamp(_Ramp):
     end: Array = eqx.field(converter=_as_float)
     t0: Array = eqx.field(converter=_as_float)
     t1: Array = eqx.field(converter=_as_float)
-
-    @classmethod
-    def from_deg(cls, start_deg: _Angles, end_deg: _Angles, t0: float, t1: float) -> QuinticRamp:
-        """Build from angles in degrees (shape ``(4,)``) and times in s."""
-        return cls(_deg(start_deg), _deg(end_deg), _as_float(t0), _as_float(t1))
 
     def __call__(self, t: ArrayLike) -> Array:
         s = self._phase(t)
