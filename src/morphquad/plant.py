@@ -37,7 +37,7 @@ import jax.numpy as jnp
 from jax import Array
 
 from .actuators import rotor_speed_derivative
-from .airframe import Airframe, internal_angular_momentum, mass_properties
+from .airframe import Airframe, MassProperties, internal_angular_momentum, mass_properties
 from .allocation import effectiveness_matrix
 from .frames import (
     euler_from_quat,
@@ -136,27 +136,60 @@ def wrench(airframe: Airframe, state: PlantState) -> Array:
     return m @ (state.rotor_speed**2)
 
 
-def dynamics(
-    state: PlantState, inp: PlantInput, airframe: Airframe, options: PlantOptions = DEFAULT_OPTIONS
-) -> PlantState:
-    """Time derivative of the plant state (a :class:`PlantState` of derivatives)."""
-    theta, rate = state.arm_angle, inp.arm_rate
+class Geometry(eqx.Module):
+    """What the dynamics need from the arm angles: mass properties, ``dJ/dt`` and ``M``.
+
+    Attributes:
+        mass_properties: mass (kg), CoG (m) and inertia about it (kg m^2).
+        inertia_rate: ``dJ/dt`` along the arm rates (kg m^2/s), or None when not modelled.
+        effectiveness: the effectiveness matrix about the CoG, shape (4, 4).
+    """
+
+    mass_properties: MassProperties
+    inertia_rate: Array | None
+    effectiveness: Array
+
+
+def geometry(
+    airframe: Airframe, arm_angle: Array, arm_rate: Array, options: PlantOptions = DEFAULT_OPTIONS
+) -> Geometry:
+    """The :class:`Geometry` at arm angles ``arm_angle`` (rad) moving at ``arm_rate`` (rad/s)."""
     if options.inertia_rate:
-        # one forward-mode pass gives the mass properties and dJ/dt (= inertia_rate) together
-        mp, dmp = jax.jvp(lambda a: mass_properties(airframe, a), (theta,), (rate,))
+        # one forward-mode pass gives the mass properties and dJ/dt together
+        mp, dmp = jax.jvp(lambda a: mass_properties(airframe, a), (arm_angle,), (arm_rate,))
+        dj: Array | None = dmp.inertia
     else:
-        mp = mass_properties(airframe, theta)
+        mp, dj = mass_properties(airframe, arm_angle), None
+    return Geometry(mp, dj, effectiveness_matrix(airframe, arm_angle, cog=mp.cog))
+
+
+def dynamics(
+    state: PlantState,
+    inp: PlantInput,
+    airframe: Airframe,
+    options: PlantOptions = DEFAULT_OPTIONS,
+    geo: Geometry | None = None,
+) -> PlantState:
+    """Time derivative of the plant state (a :class:`PlantState` of derivatives).
+
+    ``geo``, if given, is :func:`geometry` at ``state.arm_angle`` and ``inp.arm_rate`` (the
+    integrator shares it between stages at the same arm angles).
+    """
+    theta, rate = state.arm_angle, inp.arm_rate
+    if geo is None:
+        geo = geometry(airframe, theta, rate, options)
+    mp = geo.mass_properties
     j = mp.inertia
     w = state.omega_b
     rot = quat_to_rotmat(state.quat_wb)
     e3 = jnp.array([0.0, 0.0, 1.0], w.dtype)
-    wr = effectiveness_matrix(airframe, theta, cog=mp.cog) @ (state.rotor_speed**2)
+    wr = geo.effectiveness @ (state.rotor_speed**2)
     acc = options.gravity * e3 + (rot @ (-wr[0] * e3) + inp.force_w) / mp.mass
     euler = euler_from_quat(state.quat_wb)
     h = j @ w
     rhs = wr[1:] + inp.torque_b + j @ (euler_rate_matrix_inv(euler) @ inp.channel_accel)
-    if options.inertia_rate:
-        rhs = rhs - dmp.inertia @ w
+    if geo.inertia_rate is not None:
+        rhs = rhs - geo.inertia_rate @ w
     if options.internal_momentum:
         h_a, dh_a = jax.jvp(
             lambda a: internal_angular_momentum(airframe, a, rate), (theta,), (rate,)
@@ -200,19 +233,24 @@ def rk4_step(
     The quaternion is renormalised after the step. Without rotor lag the rotor speeds are
     set to the (already limited) commands at the start of the step. ``k1``, if given, is
     ``dynamics`` at that start state (the simulator computes it anyway for its log).
+
+    The arm rates are held over the step, so stages 2 and 3 see the same arm angles
+    ``theta + dt/2 theta'``: their :class:`Geometry` is computed once.
     """
     no_lag = ~(airframe.rotor_time_constant > 0)
     state = eqx.tree_at(
         lambda s: s.rotor_speed, state, jnp.where(no_lag, inp.rotor_command, state.rotor_speed)
     )
 
-    def f(s: PlantState) -> PlantState:
-        return dynamics(s, inp, airframe, options)
+    def f(s: PlantState, geo: Geometry | None = None) -> PlantState:
+        return dynamics(s, inp, airframe, options, geo)
 
     if k1 is None:
         k1 = f(state)
-    k2 = f(_axpy(dt / 2, k1, state))
-    k3 = f(_axpy(dt / 2, k2, state))
+    s2 = _axpy(dt / 2, k1, state)
+    geo_mid = geometry(airframe, s2.arm_angle, inp.arm_rate, options)
+    k2 = f(s2, geo_mid)
+    k3 = f(_axpy(dt / 2, k2, state), geo_mid)
     k4 = f(_axpy(dt, k3, state))
     incr = jax.tree_util.tree_map(lambda a, b, c, d: (a + 2 * b + 2 * c + d) / 6, k1, k2, k3, k4)
     new = _axpy(dt, incr, state)

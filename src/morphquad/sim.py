@@ -31,8 +31,7 @@ from jax import Array
 from jax.typing import ArrayLike
 
 from .actuators import clip_rotor_speed, servo_rate
-from .airframe import Airframe, mass_properties
-from .allocation import effectiveness_matrix
+from .airframe import Airframe
 from .controllers import (
     AbstractChannelController,
     ADRCChannel,
@@ -52,7 +51,15 @@ from .errors import ConfigError, ExitStatus
 from .frames import euler_from_quat, euler_rate_matrix, quat_to_rotmat
 from .morphing import AbstractMorphSchedule, Hold
 from .observers import ESO, AbstractObserver, GPIObserver, NonlinearESO, paper_gains
-from .plant import PlantInput, PlantOptions, PlantState, dynamics, initial_state, rk4_step
+from .plant import (
+    PlantInput,
+    PlantOptions,
+    PlantState,
+    dynamics,
+    geometry,
+    initial_state,
+    rk4_step,
+)
 from .references import AbstractReference, Setpoints
 
 # --------------------------------------------------------------------------------------------
@@ -295,6 +302,12 @@ class SimModel(eqx.Module):
     substeps: int = eqx.field(static=True)
     plant: PlantOptions = eqx.field(static=True)
     limits: DivergenceLimits = eqx.field(static=True)
+    noisy: bool = eqx.field(static=True, default=True)
+    """False when every sensor noise level is zero: no random numbers are drawn per sample."""
+
+
+def _has_noise(noise: SensorNoise) -> bool:
+    return any(bool(np.any(np.asarray(x) != 0)) for x in jax.tree_util.tree_leaves(noise))
 
 
 def build_model(scenario: Scenario) -> SimModel:
@@ -328,12 +341,15 @@ def build_model(scenario: Scenario) -> SimModel:
         substeps=scenario.plant_substeps,
         plant=scenario.plant,
         limits=scenario.limits,
+        noisy=_has_noise(scenario.noise),
     )
 
 
-def _measure(state: PlantState, noise: SensorNoise, key: Array) -> Measurement:
+def _measure(state: PlantState, noise: SensorNoise, key: Array | None) -> Measurement:
     euler = euler_from_quat(state.quat_wb)
     rate = euler_rate_matrix(euler) @ state.omega_b
+    if key is None:  # no sensor noise in this model: draw nothing
+        return Measurement(state.pos_w, state.vel_w, euler, rate, state.arm_angle)
     k = jax.random.split(key, 4)
     n3 = lambda kk: jax.random.normal(kk, (3,), state.pos_w.dtype)  # noqa: E731
     return Measurement(
@@ -411,7 +427,11 @@ def run_model(
     s0 = initial_state(
         af, theta0, model.init_pos, model.init_vel, model.init_euler, model.init_omega, hover
     )
-    m0 = _measure(s0, model.noise, jax.random.fold_in(k_noise, 0))
+
+    def noise_key(i: Array | int) -> Array | None:
+        return jax.random.fold_in(k_noise, i) if model.noisy else None
+
+    m0 = _measure(s0, model.noise, noise_key(0))
     carry0 = _Carry(
         plant=s0,
         ctrl=ctrl.init(m0, hover),
@@ -425,7 +445,7 @@ def run_model(
     def sample(carry: _Carry, k: Array) -> tuple[_Carry, dict[str, Array], Array]:
         t = k * dt
         s = carry.plant
-        meas = _measure(s, model.noise, jax.random.fold_in(k_noise, k + 1))
+        meas = _measure(s, model.noise, noise_key(k + 1))
         arm_rate = servo_rate(af, s.arm_angle, model.morph(t + dt), dt)
         ref = model.reference(t)
         ctrl_state, out = ctrl.step(carry.ctrl, meas, ref)
@@ -449,9 +469,10 @@ def run_model(
         # true lumped disturbance of each attitude channel, with the torque actually applied
         no_lag = ~(af.rotor_time_constant > 0)
         s_now = eqx.tree_at(lambda x: x.rotor_speed, s, jnp.where(no_lag, cmd, s.rotor_speed))
-        deriv = dynamics(s_now, inp, af, model.plant)
-        mp = mass_properties(af, s.arm_angle)
-        tau_applied = (effectiveness_matrix(af, s.arm_angle, cog=mp.cog) @ s_now.rotor_speed**2)[1:]
+        geo = geometry(af, s.arm_angle, arm_rate, model.plant)
+        deriv = dynamics(s_now, inp, af, model.plant, geo)
+        mp = geo.mass_properties
+        tau_applied = (geo.effectiveness @ s_now.rotor_speed**2)[1:]
         f_true = _euler_accel(s_now, deriv) - out.b * tau_applied - d_ch
         # plant
         new = s

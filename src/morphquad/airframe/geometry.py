@@ -73,18 +73,22 @@ def arm_cog_positions(airframe: Airframe, arm_angles: ArrayLike) -> Array:
     return airframe.hinge_b + airframe.arm_cog_distance[..., None] * arm_directions(arm_angles)
 
 
+def _rotated_arm_inertia(airframe: Airframe, arm_angles: Array) -> tuple[Array, Array, Array]:
+    """``xx, yy, xy`` of each arm's ``Rz(a) diag(i1, i2, i3) Rz(a)^T`` (kg m^2), shape (..., 4).
+
+    ``zz`` is ``i3``; the other entries are zero (the arm rotates about body z only).
+    """
+    angle = arm_angles if airframe.arm_rotation == "paper" else jnp.asarray(HEADING0) - arm_angles
+    c, s = jnp.cos(angle), jnp.sin(angle)
+    i1, i2 = airframe.arm_inertia[..., 0], airframe.arm_inertia[..., 1]
+    return i1 * c * c + i2 * s * s, i1 * s * s + i2 * c * c, (i1 - i2) * c * s
+
+
 def _arm_inertias(airframe: Airframe, arm_angles: Array) -> Array:
     """Arm inertias about their own CoG in body axes, shape (..., 4, 3, 3) (paper Eq. 9)."""
-    angle = arm_angles if airframe.arm_rotation == "paper" else jnp.asarray(HEADING0) - arm_angles
-    # Rz(a) diag(i1, i2, i3) Rz(a)^T written out (elementwise, so XLA fuses it; two batched
-    # 3x3 matrix products per call were separate kernels in every simulation step).
-    c, s = jnp.cos(angle), jnp.sin(angle)
-    i1, i2, i3 = (airframe.arm_inertia[..., k] for k in range(3))
-    xx = i1 * c * c + i2 * s * s
-    yy = i1 * s * s + i2 * c * c
-    xy = (i1 - i2) * c * s
+    xx, yy, xy = _rotated_arm_inertia(airframe, arm_angles)
     zero = jnp.zeros_like(xx)
-    zz = jnp.broadcast_to(i3, xx.shape)
+    zz = jnp.broadcast_to(airframe.arm_inertia[..., 2], xx.shape)
     return jnp.stack(
         [
             jnp.stack([xx, xy, zero], -1),
@@ -95,18 +99,16 @@ def _arm_inertias(airframe: Airframe, arm_angles: Array) -> Array:
     )
 
 
-def _parallel_axis(mass: Array, d: Array, diagonal: bool) -> Array:
-    """Steiner term ``m (|d|^2 I - d d^T)`` (kg m^2) for offsets ``d`` (..., 3)."""
-    full = mass[..., None, None] * (
-        jnp.sum(d * d, -1)[..., None, None] * jnp.eye(3) - d[..., :, None] * d[..., None, :]
-    )
-    if diagonal:
-        return full * jnp.eye(3)
-    return full
-
-
 def mass_properties(airframe: Airframe, arm_angles: ArrayLike) -> MassProperties:
     """Mass, CoG and inertia about the CoG for given arm angles (paper Eq. 6 and 10).
+
+    Written out component by component (every term is an elementwise expression of the four
+    arm angles, so XLA fuses it into a few vectorised loops; the tensor form with (4, 3, 3)
+    intermediates dominated the run time). The parallel-axis sum is taken about the body
+    origin and moved to the CoG once: ``J = sum_p [J_p + m_p (|r_p|^2 I - r_p r_p^T)]
+    - M (|c|^2 I - c c^T)``, which equals ``sum_p [J_p + m_p (|d_p|^2 I - d_p d_p^T)]`` with
+    ``d_p = r_p - c`` because ``sum_p m_p r_p = M c``. With ``inertia_model = "diagonal"`` the
+    parallel-axis products of inertia are dropped (paper Eq. 10, C6).
 
     Args:
         airframe: the vehicle.
@@ -116,25 +118,52 @@ def mass_properties(airframe: Airframe, arm_angles: ArrayLike) -> MassProperties
         :class:`MassProperties` with leading shape ``...``.
     """
     theta = jnp.asarray(arm_angles, dtype=airframe.body_mass.dtype)
-    r_motor = rotor_positions(airframe, theta)
-    r_arm = arm_cog_positions(airframe, theta)
+    u = arm_directions(theta)  # validates the shape
+    ux, uy = u[..., 0], u[..., 1]
+    hx, hy, hz = (airframe.hinge_b[..., k] for k in range(3))
+    dist = (
+        airframe.arm_cog_distance if airframe.motor_offset == "paper" else airframe.motor_distance
+    )
+    l1 = airframe.arm_cog_distance
+    ma, mm, mb = airframe.arm_mass, airframe.motor_mass, airframe.body_mass
+    b = airframe.body_cog_b
+    ax, ay = hx + l1 * ux, hy + l1 * uy  # arm CoGs (z = hz)
+    mx, my = hx + dist * ux, hy + dist * uy  # motors (z = hz)
     m_total = airframe.total_mass
-    first_moment = (
-        airframe.body_mass * airframe.body_cog_b
-        + jnp.sum(airframe.arm_mass[..., None] * r_arm, -2)
-        + jnp.sum(airframe.motor_mass[..., None] * r_motor, -2)
+
+    def total(body: Array, arm: Array, motor: Array) -> Array:
+        return body + jnp.sum(ma * arm + mm * motor, -1)
+
+    sx = total(mb * b[..., 0], ax, mx)
+    sy = total(mb * b[..., 1], ay, my)
+    sz = total(mb * b[..., 2], hz, hz)
+    cx, cy, cz = sx / m_total, sy / m_total, sz / m_total
+    # second moments about the CoG: sum_p m_p a_p b_p - M c_a c_b
+    pxx = total(mb * b[..., 0] ** 2, ax * ax, mx * mx) - m_total * cx * cx
+    pyy = total(mb * b[..., 1] ** 2, ay * ay, my * my) - m_total * cy * cy
+    pzz = total(mb * b[..., 2] ** 2, hz * hz, hz * hz) - m_total * cz * cz
+    rxx, ryy, rxy = _rotated_arm_inertia(airframe, theta)
+    jb, mi = airframe.body_inertia, airframe.motor_inertia
+    zz_own = jnp.sum(airframe.arm_inertia[..., 2] + mi[..., 2], -1)
+    jxx = jb[..., 0, 0] + jnp.sum(rxx + mi[..., 0], -1) + pyy + pzz
+    jyy = jb[..., 1, 1] + jnp.sum(ryy + mi[..., 1], -1) + pxx + pzz
+    jzz = jb[..., 2, 2] + zz_own + pxx + pyy
+    jxy = jb[..., 0, 1] + jnp.sum(rxy, -1)
+    jxz, jyz = jb[..., 0, 2], jb[..., 1, 2]
+    jyx, jzx, jzy = jb[..., 1, 0], jb[..., 2, 0], jb[..., 2, 1]
+    if airframe.inertia_model != "diagonal":
+        pxy = total(mb * b[..., 0] * b[..., 1], ax * ay, mx * my) - m_total * cx * cy
+        pxz = total(mb * b[..., 0] * b[..., 2], ax * hz, mx * hz) - m_total * cx * cz
+        pyz = total(mb * b[..., 1] * b[..., 2], ay * hz, my * hz) - m_total * cy * cz
+        jxy, jxz, jyz = jxy - pxy, jxz - pxz, jyz - pyz
+        jyx, jzx, jzy = jyx - pxy, jzx - pxz, jzy - pyz
+    jyx = jyx + jnp.sum(rxy, -1)
+    rows = [[jxx, jxy, jxz], [jyx, jyy, jyz], [jzx, jzy, jzz]]
+    shape = jnp.broadcast_shapes(*(jnp.shape(x) for row in rows for x in row))
+    inertia = jnp.stack(
+        [jnp.stack([jnp.broadcast_to(x, shape) for x in row], -1) for row in rows], -2
     )
-    cog = first_moment / m_total
-    diagonal = airframe.inertia_model == "diagonal"
-    cog_b = cog[..., None, :]
-    inertia = (
-        airframe.body_inertia
-        + _parallel_axis(airframe.body_mass, airframe.body_cog_b - cog, diagonal)
-        + jnp.sum(_arm_inertias(airframe, theta), -3)
-        + jnp.sum(_parallel_axis(airframe.arm_mass, r_arm - cog_b, diagonal), -3)
-        + jnp.sum(airframe.motor_inertia[..., :, :, None] * jnp.eye(3), -3)
-        + jnp.sum(_parallel_axis(airframe.motor_mass, r_motor - cog_b, diagonal), -3)
-    )
+    cog = jnp.stack([jnp.broadcast_to(x, shape) for x in (cx, cy, cz)], -1)
     mass = jnp.broadcast_to(m_total, theta.shape[:-1])
     return MassProperties(mass=mass, cog=cog, inertia=inertia)
 

@@ -131,6 +131,8 @@ def _run_batched(
 ) -> Any:
     specs = parse_vary(list(texts))
     wheres = _wheres(specs, base)
+    if any(s.root == "noise" for s in specs) and not base.noisy:
+        base = dataclasses.replace(base, noisy=True)  # the study varies the sensor noise
 
     def one(lv: tuple[jax.Array, ...], key: jax.Array) -> Any:
         model = base
