@@ -367,22 +367,24 @@ class CascadeController(eqx.Module):
         sp = jnp.stack([roll_sp, pitch_sp, ref.yaw])
         zero = jnp.zeros((), sp.dtype)
         att_states, tau = [], []
-        for i, c in enumerate(self.attitude):
-            r = ChannelRef(sp[i], zero, zero)
-            s, u = c.control(state.attitude[i], meas.euler[i], meas.euler_rate[i], r, b[i])
-            att_states.append(s)
-            tau.append(u)
+        with jax.named_scope("attitude_channels"):
+            for i, c in enumerate(self.attitude):
+                r = ChannelRef(sp[i], zero, zero)
+                s, u = c.control(state.attitude[i], meas.euler[i], meas.euler_rate[i], r, b[i])
+                att_states.append(s)
+                tau.append(u)
         wrench = jnp.concatenate([thrust[None], jnp.stack(tau)])
         m = effectiveness_matrix(af, meas.arm_angle, cog=mp.cog, rows=self.allocation_rows)
-        alloc = allocate(
-            af,
-            meas.arm_angle,
-            wrench,
-            strategy=self.allocation_strategy,
-            rows=self.allocation_rows,
-            matrix=m,
-            raise_on_singular=False,
-        )
+        with jax.named_scope("allocation"):
+            alloc = allocate(
+                af,
+                meas.arm_angle,
+                wrench,
+                strategy=self.allocation_strategy,
+                rows=self.allocation_rows,
+                matrix=m,
+                raise_on_singular=False,
+            )
         cmd = alloc.rotor_speed
         # Input applied over the next sample: with rotor lag, the modelled speeds at mid-sample
         # (NOTES.md section 5), else the commands themselves.

@@ -331,8 +331,8 @@ class GPIObserver(AbstractObserver):
         pred = x @ self._phi.T + bu[..., None] * self._gamma  # pred[0] = x1_pred - y_last
         innov = dy - (pred[..., 0] if self.discretization == "zoh" else x[..., 0])
         new = pred + innov[..., None] * self._gain
-        new = new.at[..., 0].add(-dy)  # re-reference x1_hat to the new measurement
-        return jnp.concatenate([y[..., None], new], axis=-1)
+        # re-reference x1_hat to the new measurement
+        return jnp.concatenate([y[..., None], new[..., :1] - dy[..., None], new[..., 1:]], -1)
 
     def estimate(self, state: jax.Array) -> Estimate:
         """Physical ``x1`` (rad), ``x2`` (rad/s) and ``f = z1`` (rad/s^2)."""

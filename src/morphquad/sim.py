@@ -61,6 +61,7 @@ from .plant import (
     rk4_step,
 )
 from .references import AbstractReference, Setpoints
+from .scalarize import jit_with_barriers, scan_scalarized
 
 # --------------------------------------------------------------------------------------------
 # Configuration
@@ -303,6 +304,7 @@ class SimModel(eqx.Module):
     plant: PlantOptions = eqx.field(static=True)
     limits: DivergenceLimits = eqx.field(static=True)
     noisy: bool = eqx.field(static=True, default=True)
+    scalarized: bool = eqx.field(static=True, default=False)
     """False when every sensor noise level is zero: no random numbers are drawn per sample."""
 
 
@@ -418,6 +420,7 @@ def run_model(
         the :class:`ExitStatus` code and the sample index where the run ended.
     """
     af, ctrl, dt = model.airframe, model.controller, model.dt
+    scan = scan_scalarized if model.scalarized else jax.lax.scan
     k_wind, k_noise = jax.random.split(key)
     wind_w = wind_series(model.wind, k_wind, dt, model.n_steps) if model.wind is not None else None
     theta0 = jnp.clip(model.morph(0.0), af.arm_min, af.arm_max)
@@ -448,7 +451,8 @@ def run_model(
         meas = _measure(s, model.noise, noise_key(k + 1))
         arm_rate = servo_rate(af, s.arm_angle, model.morph(t + dt), dt)
         ref = model.reference(t)
-        ctrl_state, out = ctrl.step(carry.ctrl, meas, ref)
+        with jax.named_scope("controller"):
+            ctrl_state, out = ctrl.step(carry.ctrl, meas, ref)
         cmd = clip_rotor_speed(af, out.rotor_command)
         mons = tuple(
             jax.vmap(obs.step)(ms, meas.euler, carry.mon_u, carry.mon_b)
@@ -469,18 +473,21 @@ def run_model(
         # true lumped disturbance of each attitude channel, with the torque actually applied
         no_lag = ~(af.rotor_time_constant > 0)
         s_now = eqx.tree_at(lambda x: x.rotor_speed, s, jnp.where(no_lag, cmd, s.rotor_speed))
-        geo = geometry(af, s.arm_angle, arm_rate, model.plant)
-        deriv = dynamics(s_now, inp, af, model.plant, geo)
-        mp = geo.mass_properties
-        tau_applied = (geo.effectiveness @ s_now.rotor_speed**2)[1:]
-        f_true = _euler_accel(s_now, deriv) - out.b * tau_applied - d_ch
+        with jax.named_scope("plant_derivative"):
+            geo = geometry(af, s.arm_angle, arm_rate, model.plant)
+            deriv = dynamics(s_now, inp, af, model.plant, geo)
+            mp = geo.mass_properties
+            tau_applied = (geo.effectiveness @ s_now.rotor_speed**2)[1:]
+            f_true = _euler_accel(s_now, deriv) - out.b * tau_applied - d_ch
         # plant
         new = s
-        for _ in range(model.substeps):
-            k1 = deriv if new is s else None  # the first substep starts at s_now
-            new = rk4_step(new, inp, dt / model.substeps, af, model.plant, k1)
+        with jax.named_scope("plant_rk4"):
+            for _ in range(model.substeps):
+                k1 = deriv if new is s else None  # the first substep starts at s_now
+                new = rk4_step(new, inp, dt / model.substeps, af, model.plant, k1)
         alive = carry.status == ExitStatus.SUCCESS.code
-        status = jnp.where(alive, _status_of(new, model.limits), carry.status)
+        with jax.named_scope("status"):
+            status = jnp.where(alive, _status_of(new, model.limits), carry.status)
         ended_now = alive & (status != ExitStatus.SUCCESS.code)
         keep = lambda a, b: jax.tree_util.tree_map(  # noqa: E731
             lambda x, y: jnp.where(alive, x, y), a, b
@@ -534,9 +541,10 @@ def run_model(
         # The accumulator rides in the scan carry; the samples are never stacked.
         def acc_body(c: tuple[_Carry, Any], k: Array) -> tuple[tuple[_Carry, Any], None]:
             new_carry, log, alive = sample(c[0], k)
-            return (new_carry, acc_reducer.update(c[1], log, alive)), None
+            with jax.named_scope("accumulate"):
+                return (new_carry, acc_reducer.update(c[1], log, alive)), None
 
-        (final, acc_final), _ = jax.lax.scan(
+        (final, acc_final), _ = scan(
             acc_body, (carry0, acc_reducer.init(model)), jnp.arange(model.n_steps)
         )
         return acc_final, final.status, final.step_end
@@ -545,7 +553,7 @@ def run_model(
         new_carry, log, _ = sample(carry, k)
         return new_carry, (log if reducer is None else reducer(log))
 
-    final, logs = jax.lax.scan(body, carry0, jnp.arange(model.n_steps))
+    final, logs = scan(body, carry0, jnp.arange(model.n_steps))
     return logs, final.status, final.step_end
 
 
@@ -569,7 +577,7 @@ class AbstractAccumulator(eqx.Module):
         """Fold one sample into the state."""
 
 
-_run_jit = eqx.filter_jit(run_model)
+_run_jit = jit_with_barriers(run_model)
 
 
 def simulate(scenario: Scenario) -> Any:

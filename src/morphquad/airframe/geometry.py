@@ -7,6 +7,8 @@ of the parts moving relative to the body (:func:`internal_angular_momentum`).
 
 from __future__ import annotations
 
+from typing import Any
+
 import equinox as eqx
 import jax
 import jax.numpy as jnp
@@ -41,9 +43,8 @@ class MassProperties(eqx.Module):
     inertia: Array
 
 
-def arm_directions(arm_angles: ArrayLike) -> Array:
-    """Unit arm directions ``u_i`` in the body frame, shape (..., 4, 3) (paper Eq. 3)."""
-    theta = jnp.asarray(arm_angles)
+def _checked_arm_angles(arm_angles: ArrayLike, dtype: Any = None) -> Array:
+    theta = jnp.asarray(arm_angles, dtype=dtype)
     if theta.shape[-1:] != (4,):
         raise ConfigError(
             "arm_angles",
@@ -51,6 +52,12 @@ def arm_directions(arm_angles: ArrayLike) -> Array:
             "shape (..., 4): one angle per arm, in rad",
             "pass theta_1..theta_4 (e.g. jnp.deg2rad(jnp.array([45.0] * 4)) for the X shape)",
         )
+    return theta
+
+
+def arm_directions(arm_angles: ArrayLike) -> Array:
+    """Unit arm directions ``u_i`` in the body frame, shape (..., 4, 3) (paper Eq. 3)."""
+    theta = _checked_arm_angles(arm_angles)
     heading = jnp.asarray(HEADING0) - theta
     return jnp.stack([jnp.cos(heading), jnp.sin(heading), jnp.zeros_like(heading)], -1)
 
@@ -73,13 +80,19 @@ def arm_cog_positions(airframe: Airframe, arm_angles: ArrayLike) -> Array:
     return airframe.hinge_b + airframe.arm_cog_distance[..., None] * arm_directions(arm_angles)
 
 
-def _rotated_arm_inertia(airframe: Airframe, arm_angles: Array) -> tuple[Array, Array, Array]:
+def _rotated_arm_inertia(
+    airframe: Airframe, arm_angles: Array, heading_cs: tuple[Array, Array] | None = None
+) -> tuple[Array, Array, Array]:
     """``xx, yy, xy`` of each arm's ``Rz(a) diag(i1, i2, i3) Rz(a)^T`` (kg m^2), shape (..., 4).
 
     ``zz`` is ``i3``; the other entries are zero (the arm rotates about body z only).
+    ``heading_cs``: cosine and sine of the arm headings, if already computed.
     """
-    angle = arm_angles if airframe.arm_rotation == "paper" else jnp.asarray(HEADING0) - arm_angles
-    c, s = jnp.cos(angle), jnp.sin(angle)
+    if airframe.arm_rotation != "paper" and heading_cs is not None:
+        c, s = heading_cs
+    else:
+        angle = arm_angles if airframe.arm_rotation == "paper" else HEADING0 - arm_angles
+        c, s = jnp.cos(angle), jnp.sin(angle)
     i1, i2 = airframe.arm_inertia[..., 0], airframe.arm_inertia[..., 1]
     return i1 * c * c + i2 * s * s, i1 * s * s + i2 * c * c, (i1 - i2) * c * s
 
@@ -117,9 +130,11 @@ def mass_properties(airframe: Airframe, arm_angles: ArrayLike) -> MassProperties
     Returns:
         :class:`MassProperties` with leading shape ``...``.
     """
-    theta = jnp.asarray(arm_angles, dtype=airframe.body_mass.dtype)
-    u = arm_directions(theta)  # validates the shape
-    ux, uy = u[..., 0], u[..., 1]
+    theta = _checked_arm_angles(arm_angles, airframe.body_mass.dtype)
+    heading = jnp.asarray(HEADING0) - theta
+    # Computed once and kept in memory: without the barrier XLA recomputes these sines and
+    # cosines inside every fused kernel that uses them (dozens per step).
+    ux, uy = jax.lax.optimization_barrier((jnp.cos(heading), jnp.sin(heading)))
     hx, hy, hz = (airframe.hinge_b[..., k] for k in range(3))
     dist = (
         airframe.arm_cog_distance if airframe.motor_offset == "paper" else airframe.motor_distance
@@ -142,7 +157,7 @@ def mass_properties(airframe: Airframe, arm_angles: ArrayLike) -> MassProperties
     pxx = total(mb * b[..., 0] ** 2, ax * ax, mx * mx) - m_total * cx * cx
     pyy = total(mb * b[..., 1] ** 2, ay * ay, my * my) - m_total * cy * cy
     pzz = total(mb * b[..., 2] ** 2, hz * hz, hz * hz) - m_total * cz * cz
-    rxx, ryy, rxy = _rotated_arm_inertia(airframe, theta)
+    rxx, ryy, rxy = _rotated_arm_inertia(airframe, theta, (ux, uy))
     jb, mi = airframe.body_inertia, airframe.motor_inertia
     zz_own = jnp.sum(airframe.arm_inertia[..., 2] + mi[..., 2], -1)
     jxx = jb[..., 0, 0] + jnp.sum(rxx + mi[..., 0], -1) + pyy + pzz

@@ -19,6 +19,7 @@ import numpy as np
 
 from ..errors import ConfigError, ExitStatus
 from ..frames import wrap_angle
+from ..scalarize import jit_with_barriers
 from ..sim import AbstractAccumulator, Scenario, SimModel, build_model, run_model
 from .vary import (
     _OBS_LEAVES,
@@ -43,6 +44,11 @@ __all__ = [
     "simulate_batch",
     "summary_statistics",
 ]
+
+SCALARIZE_MIN_RUNS = 64
+"""Chunks of at least this many runs are compiled scalarised (:mod:`morphquad.scalarize`):
+measured 2-3x faster per run on a CPU from about 100 runs, but slower to compile, so small
+chunks keep the array layout (docs/decisions.md)."""
 
 METRICS = ("pos_rmse", "pos_peak", "att_rmse", "est_rms", "sat_time")
 """Names of the summary metrics (see :mod:`morphquad.montecarlo` for units and definitions)."""
@@ -121,18 +127,21 @@ def _wheres(specs: Sequence[_Spec], model: SimModel) -> list[Callable[[SimModel]
     return out
 
 
-@eqx.filter_jit
+@jit_with_barriers
 def _run_batched(
     base: SimModel,
     leaves: tuple[jax.Array, ...],
     keys: jax.Array,
     texts: tuple[str, ...],
     summary: bool,
+    scalar: bool,
 ) -> Any:
     specs = parse_vary(list(texts))
     wheres = _wheres(specs, base)
     if any(s.root == "noise" for s in specs) and not base.noisy:
         base = dataclasses.replace(base, noisy=True)  # the study varies the sensor noise
+    if scalar:  # runs vectorised one scalar at a time (morphquad.scalarize)
+        base = dataclasses.replace(base, scalarized=True)
 
     def one(lv: tuple[jax.Array, ...], key: jax.Array) -> Any:
         model = base
@@ -213,7 +222,12 @@ def compute_chunk(
     leaves, params, seeds = _chunk_inputs(scenario, base, specs, seed, padded)
     keys = jax.vmap(jax.random.PRNGKey)(jnp.asarray(seeds))
     out, status, step_end = _run_batched(
-        base, tuple(jnp.asarray(x) for x in leaves), keys, _paths(specs), summary_only
+        base,
+        tuple(jnp.asarray(x) for x in leaves),
+        keys,
+        _paths(specs),
+        summary_only,
+        int(chunk_size) >= SCALARIZE_MIN_RUNS,
     )
     out = jax.device_get(out)
     n = idx.size

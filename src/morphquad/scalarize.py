@@ -1,0 +1,597 @@
+"""Scalarisation: evaluate a JAX function with its small arrays split into scalars.
+
+Why: the simulator is written with small per-run arrays (3-vectors, quaternions, 3x3 inertia
+and 4x4 effectiveness matrices). Under ``jax.vmap`` they become arrays with a tiny minor axis
+(``[N, 3]``, ``[N, 4, 4]``), and XLA's CPU back end compiles them into hundreds of kernels that
+stack, transpose and reduce over that axis, and recompute shared sines and cosines inside each
+of them. Profiled on the closed loop, those kernels took most of the run time.
+
+:func:`scalarize` traces the function to a jaxpr and evaluates it again with every array of
+at most ``max_size`` elements held as a NumPy object array of scalar JAX values: slicing,
+reshaping, broadcasting, stacking and transposing become bookkeeping (no operation at all),
+elementwise operations act on one scalar at a time, and reductions and matrix products are
+written out as sums of products. Under ``vmap`` every remaining operation then acts on
+contiguous ``[N]`` arrays, which XLA fuses into vectorised loops.
+
+The result is the same function: the same operations on the same values, except that sums
+(``reduce_sum``, ``dot_general``) are taken in a pairwise order, so results agree to rounding.
+Operations it does not know (``while``, ``cond``, ``scan``, gathers, random numbers, ...) and
+arrays larger than ``max_size`` are evaluated as they are, on whole arrays.
+"""
+
+from __future__ import annotations
+
+import functools
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax import lax
+from jax.extend import core as jcore
+
+__all__ = ["COMPILER_OPTIONS", "jit_with_barriers", "scalarize", "scan_scalarized"]
+
+_ELEMENTWISE = frozenset(
+    [
+        "abs",
+        "acos",
+        "acosh",
+        "add",
+        "add_any",
+        "and",
+        "asin",
+        "asinh",
+        "atan",
+        "atan2",
+        "atanh",
+        "cbrt",
+        "ceil",
+        "clamp",
+        "conj",
+        "copy",
+        "copy_p",
+        "cos",
+        "cosh",
+        "digamma",
+        "div",
+        "eq",
+        "erf",
+        "erf_inv",
+        "erfc",
+        "exp",
+        "exp2",
+        "expm1",
+        "floor",
+        "ge",
+        "gt",
+        "imag",
+        "integer_pow",
+        "is_finite",
+        "le",
+        "lgamma",
+        "log",
+        "log1p",
+        "logistic",
+        "lt",
+        "max",
+        "min",
+        "mul",
+        "ne",
+        "neg",
+        "nextafter",
+        "not",
+        "or",
+        "pow",
+        "real",
+        "reduce_precision",
+        "rem",
+        "round",
+        "rsqrt",
+        "select_n",
+        "shift_left",
+        "shift_right_arithmetic",
+        "shift_right_logical",
+        "sign",
+        "sin",
+        "sinh",
+        "sqrt",
+        "square",
+        "sub",
+        "tan",
+        "tanh",
+        "xor",
+        "convert_element_type",
+        "population_count",
+    ]
+)
+_REDUCERS = {
+    "reduce_sum": lax.add_p,
+    "reduce_max": lax.max_p,
+    "reduce_min": lax.min_p,
+    "reduce_prod": lax.mul_p,
+    "reduce_and": lax.and_p,
+    "reduce_or": lax.or_p,
+}
+_IDENTITY = frozenset({"optimization_barrier", "sharding_constraint"})
+_INLINE = {"pjit": "jaxpr", "jit": "jaxpr", "closed_call": "call_jaxpr", "core_call": "call_jaxpr"}
+_INLINE.update({"custom_jvp_call": "call_jaxpr", "custom_vjp_call": "call_jaxpr"})
+_INLINE.update({"custom_vjp_call_jaxpr": "fun_jaxpr", "remat": "jaxpr", "checkpoint": "jaxpr"})
+
+
+class _FallbackError(Exception):
+    """A rule declines these operands: evaluate the operation on whole arrays."""
+
+
+def _is_sc(v: Any) -> bool:
+    return isinstance(v, np.ndarray) and v.dtype == object
+
+
+def _is_const(x: Any) -> bool:
+    return not isinstance(x, jax.core.Tracer)
+
+
+def _plain_dtype(aval: Any) -> bool:
+    return not jax.dtypes.issubdtype(aval.dtype, jax.dtypes.extended)
+
+
+class _Evaluator:
+    def __init__(self, max_size: int) -> None:
+        self.max_size = max_size
+
+    # -- representation changes ----------------------------------------------------------
+    def to_sc(self, v: Any) -> np.ndarray:
+        """Object array of scalars from an array (or an object array, unchanged)."""
+        if _is_sc(v):
+            return v
+        shape = np.shape(v)
+        out = np.empty(shape, dtype=object)
+        if not shape:
+            out[()] = v
+            return out
+        if _is_const(v):
+            arr = np.asarray(v)
+            for idx in np.ndindex(shape):
+                out[idx] = arr[idx]
+            return out
+        flat = lax.reshape(v, (int(np.prod(shape, dtype=int)),))
+        for i, idx in enumerate(np.ndindex(shape)):
+            out[idx] = lax.index_in_dim(flat, i, keepdims=False)
+        return out
+
+    @staticmethod
+    def to_arr(v: Any, aval: Any) -> Any:
+        """Array from an object array of scalars (or an array, unchanged)."""
+        if not _is_sc(v):
+            return v
+        items = [v[idx] for idx in np.ndindex(v.shape)]
+        if all(_is_const(x) for x in items):
+            return np.asarray([np.asarray(x) for x in items], dtype=aval.dtype).reshape(v.shape)
+        items = [lax.convert_element_type(x, aval.dtype) for x in items]
+        if not v.shape:
+            return items[0]
+        return lax.reshape(jnp.stack(items), v.shape)
+
+    def small(self, aval: Any) -> bool:
+        return (
+            hasattr(aval, "shape")
+            and int(np.prod(aval.shape, dtype=int)) <= self.max_size
+            and _plain_dtype(aval)
+        )
+
+    # -- evaluation ----------------------------------------------------------------------
+    def eval_jaxpr(self, jaxpr: Any, consts: Sequence[Any], args: Sequence[Any]) -> list[Any]:
+        env: dict[Any, Any] = {}
+
+        def read(a: Any) -> Any:
+            if isinstance(a, jcore.Literal):
+                return np.asarray(a.val, dtype=a.aval.dtype)  # type: ignore[attr-defined]
+            return env[a]
+
+        for var, val in zip(jaxpr.constvars, consts, strict=True):
+            env[var] = val
+        for var, val in zip(jaxpr.invars, args, strict=True):
+            env[var] = val
+        for eqn in jaxpr.eqns:
+            invals = [read(a) for a in eqn.invars]
+            outs = self.eval_eqn(eqn, invals)
+            for var, val in zip(eqn.outvars, outs, strict=True):
+                if not isinstance(var, jcore.DropVar):
+                    env[var] = val
+        return [read(a) for a in jaxpr.outvars]
+
+    def eval_eqn(self, eqn: Any, invals: list[Any]) -> list[Any]:
+        name = eqn.primitive.name
+        params = eqn.params
+        if name in _INLINE and _INLINE[name] in params:
+            sub = params[_INLINE[name]]
+            if isinstance(sub, jcore.ClosedJaxpr):
+                return self.eval_jaxpr(sub.jaxpr, sub.consts, invals)
+            return self.eval_jaxpr(sub, [], invals)
+        if name in _IDENTITY:
+            return list(invals)
+        avals_in = [a.aval for a in eqn.invars]
+        avals_out = [v.aval for v in eqn.outvars]
+        if all(self.small(a) for a in avals_in + avals_out):
+            rule = _RULES.get(name)
+            if rule is None and name in _ELEMENTWISE:
+                rule = _elementwise
+            if rule is not None:
+                sc_in = [self.to_sc(v) for v in invals]
+                try:
+                    out = rule(eqn.primitive, sc_in, params, avals_out)
+                except _FallbackError:
+                    pass
+                else:
+                    return out if eqn.primitive.multiple_results else [out]
+        # anything else: evaluate on whole arrays
+        arrs = [self.to_arr(v, a) for v, a in zip(invals, avals_in, strict=True)]
+        out = eqn.primitive.bind(*arrs, **eqn.primitive.get_bind_params(params))
+        return list(out) if eqn.primitive.multiple_results else [out]
+
+
+# -- rules on object arrays (inputs already object arrays) ----------------------------------
+
+
+def _bind(prim: Any, *xs: Any, **params: Any) -> Any:
+    return prim.bind(*xs, **params)
+
+
+def _elementwise(prim: Any, xs: list[np.ndarray], params: dict, avals: list[Any]) -> Any:
+    shape = avals[0].shape
+    xs = [np.broadcast_to(x, shape) for x in xs]  # clamp takes scalar bounds
+    out = np.empty(shape, dtype=object)
+    for idx in np.ndindex(shape):
+        out[idx] = _bind(prim, *(x[idx] for x in xs), **params)
+    return out
+
+
+def _pairwise(prim: Any, items: list[Any]) -> Any:
+    while len(items) > 1:
+        nxt = [_bind(prim, items[i], items[i + 1]) for i in range(0, len(items) - 1, 2)]
+        if len(items) % 2:
+            nxt.append(items[-1])
+        items = nxt
+    return items[0]
+
+
+def _reduce(prim: Any, xs: list[np.ndarray], params: dict, avals: list[Any]) -> Any:
+    (x,) = xs
+    axes = tuple(params["axes"])
+    keep = [d for d in range(x.ndim) if d not in axes]
+    moved = np.transpose(x, keep + list(axes))
+    out_shape = tuple(x.shape[d] for d in keep)
+    moved = moved.reshape(out_shape + (-1,))
+    out = np.empty(out_shape, dtype=object)
+    op = _REDUCERS[prim.name]
+    for idx in np.ndindex(out_shape):
+        out[idx] = _pairwise(op, list(moved[idx]))
+    return out
+
+
+def _dot_general(prim: Any, xs: list[np.ndarray], params: dict, avals: list[Any]) -> Any:
+    lhs, rhs = xs
+    (lc, rc), (lb, rb) = params["dimension_numbers"]
+    lfree = [d for d in range(lhs.ndim) if d not in lc and d not in lb]
+    rfree = [d for d in range(rhs.ndim) if d not in rc and d not in rb]
+    bshape = tuple(lhs.shape[d] for d in lb)
+    lshape = tuple(lhs.shape[d] for d in lfree)
+    rshape = tuple(rhs.shape[d] for d in rfree)
+    lm = np.transpose(lhs, list(lb) + lfree + list(lc)).reshape(bshape + lshape + (-1,))
+    rm = np.transpose(rhs, list(rb) + rfree + list(rc)).reshape(bshape + rshape + (-1,))
+    dtype = avals[0].dtype
+    out = np.empty(bshape + lshape + rshape, dtype=object)
+    for b in np.ndindex(bshape):
+        for i in np.ndindex(lshape):
+            for j in np.ndindex(rshape):
+                terms = [
+                    _bind(
+                        lax.mul_p,
+                        lax.convert_element_type(u, dtype),
+                        lax.convert_element_type(v, dtype),
+                    )
+                    for u, v in zip(lm[b + i], rm[b + j], strict=True)
+                ]
+                out[b + i + j] = _pairwise(lax.add_p, terms) if terms else np.zeros((), dtype=dtype)
+    return out
+
+
+def _broadcast_in_dim(prim: Any, xs: list[np.ndarray], params: dict, avals: list[Any]) -> Any:
+    (x,) = xs[:1]
+    shape = tuple(params["shape"])
+    expanded = [1] * len(shape)
+    for i, d in enumerate(params["broadcast_dimensions"]):
+        expanded[d] = x.shape[i]
+    return np.broadcast_to(x.reshape(expanded), shape).copy()
+
+
+def _reshape(prim: Any, xs: list[np.ndarray], params: dict, avals: list[Any]) -> Any:
+    if params.get("dimensions") is not None:
+        raise NotImplementedError
+    return xs[0].reshape(tuple(params["new_sizes"]))
+
+
+def _squeeze(prim: Any, xs: list[np.ndarray], params: dict, avals: list[Any]) -> Any:
+    return xs[0].reshape(avals[0].shape)
+
+
+def _transpose(prim: Any, xs: list[np.ndarray], params: dict, avals: list[Any]) -> Any:
+    return np.transpose(xs[0], params["permutation"]).copy()
+
+
+def _slice(prim: Any, xs: list[np.ndarray], params: dict, avals: list[Any]) -> Any:
+    strides = params["strides"] or (1,) * xs[0].ndim
+    idx = tuple(
+        slice(s, e, k)
+        for s, e, k in zip(params["start_indices"], params["limit_indices"], strides, strict=True)
+    )
+    return xs[0][idx].copy()
+
+
+def _concatenate(prim: Any, xs: list[np.ndarray], params: dict, avals: list[Any]) -> Any:
+    return np.concatenate(xs, axis=params["dimension"])
+
+
+def _stack(prim: Any, xs: list[np.ndarray], params: dict, avals: list[Any]) -> Any:
+    return np.stack(xs, axis=params["axis"])
+
+
+def _dynamic_slice(prim: Any, xs: list[np.ndarray], params: dict, avals: list[Any]) -> Any:
+    x, idx = xs[0], xs[1:]
+    if not all(_is_const(i[()]) for i in idx):
+        raise _FallbackError
+    # constant start indices (e.g. x[jnp.array(1)]): a plain slice, clamped like XLA's
+    starts = [
+        min(max(int(np.asarray(i[()])), 0), n - k)
+        for i, n, k in zip(idx, x.shape, params["slice_sizes"], strict=True)
+    ]
+    sl = tuple(slice(a, a + k) for a, k in zip(starts, params["slice_sizes"], strict=True))
+    return x[sl].copy()
+
+
+def _rev(prim: Any, xs: list[np.ndarray], params: dict, avals: list[Any]) -> Any:
+    return np.flip(xs[0], axis=tuple(params["dimensions"])).copy()
+
+
+def _split(prim: Any, xs: list[np.ndarray], params: dict, avals: list[Any]) -> Any:
+    cuts = np.cumsum(params["sizes"])[:-1]
+    return [p.copy() for p in np.split(xs[0], cuts, axis=params["axis"])]
+
+
+def _iota(prim: Any, xs: list[np.ndarray], params: dict, avals: list[Any]) -> Any:
+    shape, dim = tuple(params["shape"]), params["dimension"]
+    vals = np.broadcast_to(
+        np.arange(shape[dim], dtype=params["dtype"]).reshape(
+            [shape[dim] if d == dim else 1 for d in range(len(shape))]
+        ),
+        shape,
+    )
+    out = np.empty(shape, dtype=object)
+    for idx in np.ndindex(shape):
+        out[idx] = np.asarray(vals[idx])
+    return out
+
+
+_RULES: dict[str, Callable[..., Any]] = {
+    "dot_general": _dot_general,
+    "broadcast_in_dim": _broadcast_in_dim,
+    "reshape": _reshape,
+    "squeeze": _squeeze,
+    "transpose": _transpose,
+    "slice": _slice,
+    "concatenate": _concatenate,
+    "stack": _stack,
+    "dynamic_slice": _dynamic_slice,
+    "rev": _rev,
+    "split": _split,
+    "iota": _iota,
+    **{k: _reduce for k in _REDUCERS},
+}
+
+
+_EXPENSIVE = {
+    **{
+        k: 20
+        for k in [
+            "sin",
+            "cos",
+            "tan",
+            "asin",
+            "acos",
+            "atan",
+            "atan2",
+            "sinh",
+            "cosh",
+            "tanh",
+            "asinh",
+            "acosh",
+            "atanh",
+        ]
+    },
+    **{
+        k: 20
+        for k in [
+            "exp",
+            "exp2",
+            "expm1",
+            "log",
+            "log1p",
+            "logistic",
+            "pow",
+            "erf",
+            "erfc",
+            "erf_inv",
+            "lgamma",
+        ]
+    },
+    **{k: 5 for k in ["div", "rem", "sqrt", "rsqrt", "cbrt"]},
+}
+
+
+def _eval_materialized(
+    jaxpr: Any, consts: Sequence[Any], args: Sequence[Any], cost_min: int
+) -> list:
+    """Evaluate a (scalar) jaxpr, keeping every value used twice or more that costs at least
+    ``cost_min`` operations to compute in memory (an XLA optimisation barrier): otherwise XLA
+    fuses its whole expression into each consumer and recomputes it there."""
+    uses: dict[Any, int] = {}
+    for eqn in jaxpr.eqns:
+        for v in eqn.invars:
+            if not isinstance(v, jcore.Literal):
+                uses[v] = uses.get(v, 0) + 1
+    env: dict[Any, Any] = dict(zip(jaxpr.constvars, consts, strict=True))
+    env.update(zip(jaxpr.invars, args, strict=True))
+    cost: dict[Any, int] = {}
+    # values XLA could constant-fold get no barrier (it cannot compile a folded barrier)
+    live = {v for v, c in zip(jaxpr.constvars, consts, strict=True) if not _is_const(c)}
+    live.update(v for v, a in zip(jaxpr.invars, args, strict=True) if not _is_const(a))
+
+    def read(a: Any) -> Any:
+        return a.val if isinstance(a, jcore.Literal) else env[a]
+
+    for eqn in jaxpr.eqns:
+        outs = eqn.primitive.bind(
+            *(read(a) for a in eqn.invars), **eqn.primitive.get_bind_params(eqn.params)
+        )
+        outs = list(outs) if eqn.primitive.multiple_results else [outs]
+        c = _EXPENSIVE.get(eqn.primitive.name, 1) + sum(
+            cost.get(a, 0) for a in eqn.invars if not isinstance(a, jcore.Literal)
+        )
+        is_live = any(a in live for a in eqn.invars if not isinstance(a, jcore.Literal))
+        for var, val in zip(eqn.outvars, outs, strict=True):
+            if isinstance(var, jcore.DropVar):
+                continue
+            if is_live:
+                live.add(var)
+            if is_live and uses.get(var, 0) >= 2 and c >= cost_min and var.aval.shape == ():
+                val = lax.optimization_barrier(val)
+                cost[var] = 0
+            else:
+                cost[var] = min(c, 1 << 20)
+            env[var] = val
+    return [read(a) for a in jaxpr.outvars]
+
+
+COMPILER_OPTIONS = {"xla_disable_hlo_passes": "cse_barrier_expander"}
+"""``jax.jit(..., compiler_options=...)`` that keeps the barriers :func:`scalarize` inserts
+(XLA's CPU pipeline otherwise removes optimisation barriers before fusion). Use it through
+:func:`jit_with_barriers`, which falls back to the default pipeline if XLA cannot compile it."""
+
+
+def jit_with_barriers(fun: Callable[..., Any]) -> Callable[..., Any]:
+    """``equinox.filter_jit(fun)`` compiled with :data:`COMPILER_OPTIONS` where XLA can.
+
+    Keeping optimisation barriers is outside XLA's usual CPU pipeline, and some programs (a
+    barrier XLA decides to fuse, seen on scalar loops) fail to compile with "Unhandled opcode
+    ... opt-barrier". Those are compiled again with the default pipeline, which removes the
+    barriers: the same results, without the speed-up; a warning says so.
+    """
+    import warnings
+
+    import equinox as eqx
+
+    fast = eqx.filter_jit(fun, compiler_options=COMPILER_OPTIONS)  # type: ignore[call-overload]
+    safe = eqx.filter_jit(fun)
+
+    @functools.wraps(fun)
+    def wrapped(*args: Any, **kwargs: Any) -> Any:
+        try:
+            return fast(*args, **kwargs)
+        except jax.errors.JaxRuntimeError as exc:
+            if "opt-barrier" not in str(exc):
+                raise
+            warnings.warn(
+                f"{getattr(fun, '__name__', 'function')}: XLA could not keep the optimisation "
+                "barriers; compiled without them (same results, slower)",
+                RuntimeWarning,
+                stacklevel=2,
+            )
+            return safe(*args, **kwargs)
+
+    return wrapped
+
+
+def scalarize(
+    fun: Callable[..., Any], max_size: int = 64, materialize: int | None = 12
+) -> Callable[..., Any]:
+    """``fun`` evaluated with its arrays of at most ``max_size`` elements split into scalars.
+
+    The returned function takes and returns the same pytrees as ``fun``; it is meant to be
+    traced (inside ``jit``/``vmap``/``scan``), where it changes how the computation is laid out,
+    not what it computes (see the module docstring). ``materialize``: scalars used more than
+    once whose expressions cost at least this many operations are kept in memory instead of
+    being recomputed in every fused kernel (None: leave fusion to XLA); compile with
+    :data:`COMPILER_OPTIONS` for that to take effect.
+    """
+
+    @functools.wraps(fun)
+    def wrapped(*args: Any) -> Any:
+        flat, _ = jax.tree_util.tree_flatten(args)
+        closed, out_shape = jax.make_jaxpr(fun, return_shape=True)(*args)
+        ev = _Evaluator(max_size)
+        outvars = closed.jaxpr.outvars
+
+        def scalar_fun(*xs: Any) -> list[Any]:
+            outs = ev.eval_jaxpr(closed.jaxpr, closed.consts, xs)
+            return [ev.to_arr(o, v.aval) for o, v in zip(outs, outvars, strict=True)]
+
+        if materialize is None:
+            arrs = scalar_fun(*flat)
+        else:
+            sj = jax.make_jaxpr(scalar_fun)(*flat)
+            arrs = _eval_materialized(sj.jaxpr, sj.consts, flat, materialize)
+        return jax.tree_util.tree_unflatten(jax.tree_util.tree_structure(out_shape), arrs)
+
+    return wrapped
+
+
+def scan_scalarized(
+    body: Callable[[Any, Any], tuple[Any, Any]],
+    init: Any,
+    xs: Any,
+    max_size: int = 64,
+    materialize: int | None = 12,
+) -> tuple[Any, Any]:
+    """``jax.lax.scan(body, init, xs)`` with the carry held as scalars between iterations.
+
+    Each carry leaf of at most ``max_size`` elements travels through the loop as its separate
+    scalar elements (under ``vmap``: one contiguous ``[N]`` array each), and the body is
+    :func:`scalarize`-d, so no per-iteration stacking or unstacking is compiled.
+    """
+    leaves, treedef = jax.tree_util.tree_flatten(init)
+    leaves = [jnp.asarray(x) for x in leaves]
+    split = [x.size <= max_size and x.ndim > 0 for x in leaves]
+
+    def to_flat(ls: Sequence[Any]) -> list[Any]:
+        out: list[Any] = []
+        for x, s in zip(ls, split, strict=True):
+            if s:
+                flat = jnp.reshape(x, (-1,))
+                out.extend(flat[i] for i in range(flat.shape[0]))
+            else:
+                out.append(x)
+        return out
+
+    def from_flat(flat: Sequence[Any]) -> Any:
+        ls, pos = [], 0
+        for x, s in zip(leaves, split, strict=True):
+            if s:
+                ls.append(jnp.reshape(jnp.stack(flat[pos : pos + x.size]), x.shape))
+                pos += x.size
+            else:
+                ls.append(flat[pos])
+                pos += 1
+        return jax.tree_util.tree_unflatten(treedef, ls)
+
+    def inner(flat: list[Any], x: Any) -> tuple[list[Any], Any]:
+        new, y = body(from_flat(flat), x)
+        new_leaves = jax.tree_util.tree_leaves(new)
+        new_leaves = [
+            lax.convert_element_type(n, o.dtype) for n, o in zip(new_leaves, leaves, strict=True)
+        ]
+        return to_flat(new_leaves), y
+
+    step = scalarize(inner, max_size, materialize)
+    final, ys = lax.scan(step, to_flat(leaves), xs)
+    return from_flat(final), ys
