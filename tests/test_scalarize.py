@@ -16,7 +16,9 @@ import morphquad.montecarlo.batch as batch_mod
 from morphquad.montecarlo import scenario_for_run, simulate_batch
 from morphquad.observers import GPIObserver
 from morphquad.scalarize import COMPILER_OPTIONS, jit_with_barriers, scalarize, scan_scalarized
+from morphquad.scenario import load_scenario
 from morphquad.sim import simulate
+from test_montecarlo import ATOL, RTOL, SCENARIO, SEED, VARY
 
 RNG = np.random.default_rng(0)
 A3 = jnp.asarray(RNG.normal(size=(3, 3)))
@@ -118,8 +120,6 @@ def test_shared_expensive_values_are_kept_in_memory():
 
 
 def test_scalarized_batch_equals_looped_runs(monkeypatch):
-    from test_montecarlo import ATOL, RTOL, SCENARIO, SEED, VARY
-
     monkeypatch.setattr(batch_mod, "SCALARIZE_MIN_RUNS", 1)  # force the scalarised layout
     sc = SCENARIO.replace(duration=0.2)
     res = simulate_batch(sc, 2, seed=SEED, vary=VARY, chunk_size=2)
@@ -128,4 +128,39 @@ def test_scalarized_batch_equals_looped_runs(monkeypatch):
         for name in ("pos_w", "euler", "rotor_command", "est_f", "f_true", "inertia"):
             np.testing.assert_allclose(
                 res.logs[name][i], single[name], rtol=RTOL, atol=ATOL, err_msg=name
+            )
+
+
+def _custom_scenario():
+    from morphquad.airframe import load_airframe
+    from morphquad.disturbances import ForceTorque, Sine, Zero
+    from morphquad.sim import ControllerConfig, ObserverConfig, Scenario
+
+    return Scenario(
+        name="everything",
+        duration=0.1,
+        airframe=load_airframe("lagged"),
+        force_torque=ForceTorque(
+            force=(Sine(0.2, 3.0), Zero(), Zero()), torque=(Zero(), Sine(0.01, 5.0), Zero())
+        ),
+        controller=ControllerConfig(
+            position="adrc", monitors=(ObserverConfig(kind="nleso"), ObserverConfig(kind="eso"))
+        ),
+    )
+
+
+@pytest.mark.parametrize("which", ["gusty", "lagged-hover", "custom"])
+def test_scalarized_batch_covers_the_scenario_features(which, monkeypatch):
+    # wind with turbulence and sensor noise (gusty), rotor lag (lagged-hover), body-frame
+    # force and torque, position ADRC and two monitors (custom): scalarised = looped runs
+    monkeypatch.setattr(batch_mod, "SCALARIZE_MIN_RUNS", 1)
+    sc = _custom_scenario() if which == "custom" else load_scenario(which).replace(duration=0.1)
+    vary = {"airframe.body_mass": "scale_normal:0.05"}
+    res = simulate_batch(sc, 2, seed=3, vary=vary, chunk_size=2)
+    assert np.all(res.ok)
+    for i in range(2):
+        single = simulate(scenario_for_run(sc, i, 3, vary))
+        for name, value in res.logs.items():
+            np.testing.assert_allclose(
+                value[i], single[name], rtol=RTOL, atol=ATOL, err_msg=f"{which}: {name}"
             )

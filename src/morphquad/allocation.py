@@ -205,7 +205,6 @@ def _allocate_one(airframe: Airframe, m: Array, wrench: Array, strategy: str) ->
     singular = det_ratio < SINGULAR_TOL
     m_safe = jnp.where(singular, jnp.eye(4, dtype=m.dtype), m)
     minv = _det_inv4(m_safe)[1]
-    e = jnp.eye(4, dtype=m.dtype)
     if strategy == "unbounded":
         omega_sq = jnp.maximum(minv @ wrench, 0.0)
         yaw_lim = jnp.asarray(False)
@@ -214,9 +213,9 @@ def _allocate_one(airframe: Airframe, m: Array, wrench: Array, strategy: str) ->
     else:
         # Priority: thrust, then roll/pitch, then yaw. Omega(s_t, s_z) is affine in the tilt
         # scale s_t (on tau_x, tau_y) and in tau_z, so each stage is a 1-D interval problem.
-        base = minv @ (wrench * jnp.array([1.0, 0.0, 0.0, 0.0]))
-        tilt_dir = minv @ (wrench * jnp.array([0.0, 1.0, 1.0, 0.0]))
-        yaw_dir = minv @ e[3]
+        base = minv[..., :, 0] * wrench[..., 0]
+        tilt_dir = minv[..., :, 1] * wrench[..., 1] + minv[..., :, 2] * wrench[..., 2]
+        yaw_dir = minv[..., :, 3]
         # largest tilt scale for which some yaw torque keeps every rotor within its limits
         t_lo, t_hi = _tilt_interval(base, tilt_dir, yaw_dir, lo, hi)
         tilt_ok = (t_lo <= t_hi) & (t_hi >= 0.0) & (t_lo <= 1.0)

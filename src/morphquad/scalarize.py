@@ -21,6 +21,7 @@ arrays larger than ``max_size`` are evaluated as they are, on whole arrays.
 
 from __future__ import annotations
 
+import contextlib
 import functools
 from collections.abc import Callable, Sequence
 from typing import Any
@@ -124,6 +125,20 @@ class _FallbackError(Exception):
     """A rule declines these operands: evaluate the operation on whole arrays."""
 
 
+def _source_context(eqn: Any) -> Any:
+    """Re-emit an equation under its original name scope (``jax.named_scope`` names survive in
+    profiles of scalarised code). Uses JAX internals; without them, no names."""
+    try:
+        from jax._src import source_info_util as siu
+
+        info = eqn.source_info
+        return siu.user_context(
+            info.traceback, name_stack=siu.current_name_stack() + info.name_stack
+        )
+    except (ImportError, AttributeError, TypeError):  # pragma: no cover - JAX internals moved
+        return contextlib.nullcontext()
+
+
 def _is_sc(v: Any) -> bool:
     return isinstance(v, np.ndarray) and v.dtype == object
 
@@ -195,7 +210,8 @@ class _Evaluator:
             env[var] = val
         for eqn in jaxpr.eqns:
             invals = [read(a) for a in eqn.invars]
-            outs = self.eval_eqn(eqn, invals)
+            with _source_context(eqn):
+                outs = self.eval_eqn(eqn, invals)
             for var, val in zip(eqn.outvars, outs, strict=True):
                 if not isinstance(var, jcore.DropVar):
                     env[var] = val
@@ -451,9 +467,10 @@ def _eval_materialized(
         return a.val if isinstance(a, jcore.Literal) else env[a]
 
     for eqn in jaxpr.eqns:
-        outs = eqn.primitive.bind(
-            *(read(a) for a in eqn.invars), **eqn.primitive.get_bind_params(eqn.params)
-        )
+        with _source_context(eqn):
+            outs = eqn.primitive.bind(
+                *(read(a) for a in eqn.invars), **eqn.primitive.get_bind_params(eqn.params)
+            )
         outs = list(outs) if eqn.primitive.multiple_results else [outs]
         c = _EXPENSIVE.get(eqn.primitive.name, 1) + sum(
             cost.get(a, 0) for a in eqn.invars if not isinstance(a, jcore.Literal)
