@@ -8,7 +8,9 @@ Cases
   and steps/s after compilation.
 - batch N: ``simulate_batch(..., summary_only=True)`` with the body mass varied, N = 1, 100,
   1000, 10000 drone runs in chunks of at most 1000 (durations per case in the JSON; the large
-  cases use shorter durations to keep the benchmark to a few minutes on a small CPU).
+  cases use shorter durations to keep the benchmark to a few minutes on a small CPU). Chunks of
+  >= 64 runs run scalarised (morphquad.scalarize); N = 1 runs in the array layout.
+- layouts: N = 1000 in the scalarised and in the array layout, same process, as a ratio.
 - crazyflow: the same hover task in crazyflow (if it installs and runs), as a ratio.
 """
 
@@ -104,6 +106,25 @@ def bench_batch(n: int, duration: float) -> dict:
     }
 
 
+def bench_layouts(n: int, duration: float) -> dict:
+    """The same batch in the scalarised layout (the default for chunks of >= 64 runs) and in the
+    array layout (plain ``vmap``), in this process: the ratio isolates morphquad.scalarize."""
+    import morphquad.montecarlo.batch as batch_mod
+
+    out: dict = {"n": n, "duration_s": duration}
+    saved = batch_mod.SCALARIZE_MIN_RUNS
+    try:
+        for name, threshold in (("scalarized", 1), ("arrays", 10**9)):
+            batch_mod.SCALARIZE_MIN_RUNS = threshold
+            out[name] = bench_batch(n, duration)
+    finally:
+        batch_mod.SCALARIZE_MIN_RUNS = saved
+    out["ratio_scalarized_over_arrays"] = (
+        out["scalarized"]["drone_steps_per_s"] / out["arrays"]["drone_steps_per_s"]
+    )
+    return out
+
+
 def bench_memory(n: int, duration: float) -> dict:
     """Peak RSS of a summary-only study of ``n`` runs, measured in a fresh process.
 
@@ -191,8 +212,9 @@ def main() -> None:
     }
     res["single"] = bench_single(10.0 * q)
     res["batch"] = [
-        bench_batch(n, d * q) for n, d in ((1, 10.0), (100, 10.0), (1000, 2.0), (10000, 0.5))
+        bench_batch(n, d * q) for n, d in ((1, 10.0), (100, 10.0), (1000, 5.0), (10000, 1.0))
     ]
+    res["layouts"] = bench_layouts(1000, 1.0 * q)
     res["crazyflow"] = bench_crazyflow(2.0, res["single"]["steps_per_s"])
     res["memory"] = [bench_memory(n, d) for n, d in ((10_000, 0.01), (10_000, 0.05))]
     res["memory"].append(bench_memory(100_000 if not a.quick else 20_000, 0.01))
@@ -207,8 +229,15 @@ def main() -> None:
         label = f"batch N={b['n']} ({b['duration_s']:g} s)"
         tgt = ">= 1e7" if b["n"] >= 1000 else ""
         print(
-            f"{label:<28}{b['drone_steps_per_s']:>16,.0f}{tgt:>14}   peak RSS {b['peak_rss_mb']:.0f} MB"
+            f"{label:<28}{b['drone_steps_per_s']:>16,.0f}{tgt:>14}   peak RSS "
+            f"{b['peak_rss_mb']:.0f} MB, first call {b['first_call_s']:.1f} s"
         )
+    lay = res["layouts"]
+    print(
+        f"{'N=1000 scalarized/arrays':<28}{lay['ratio_scalarized_over_arrays']:>16.2f}"
+        f"   ({lay['scalarized']['drone_steps_per_s']:,.0f} vs "
+        f"{lay['arrays']['drone_steps_per_s']:,.0f} drone-steps/s)"
+    )
     for mem in res["memory"]:
         label = f"memory {mem['n']} runs ({mem['duration_s']:g} s)"
         print(f"{label:<28}{mem['peak_rss_mb']:>13,.0f} MB{'< 2048 MB':>14}")

@@ -32,7 +32,13 @@ import numpy as np
 from jax import lax
 from jax.extend import core as jcore
 
-__all__ = ["COMPILER_OPTIONS", "jit_with_barriers", "scalarize", "scan_scalarized"]
+__all__ = [
+    "COMPILER_OPTIONS",
+    "FAST_COMPILE_OPTIONS",
+    "jit_with_barriers",
+    "scalarize",
+    "scan_scalarized",
+]
 
 _ELEMENTWISE = frozenset(
     [
@@ -496,27 +502,39 @@ COMPILER_OPTIONS = {"xla_disable_hlo_passes": "cse_barrier_expander"}
 :func:`jit_with_barriers`, which falls back to the default pipeline if XLA cannot compile it."""
 
 
-def jit_with_barriers(fun: Callable[..., Any]) -> Callable[..., Any]:
+FAST_COMPILE_OPTIONS = {
+    **COMPILER_OPTIONS,
+    "xla_cpu_use_fusion_emitters": False,
+    "xla_backend_optimization_level": 1,
+}
+"""For single runs: XLA's older fusion code generator at LLVM -O1. Measured on the closed loop:
+compile 2.6 s instead of 3.9 s, the same steps/s; batches ran 7 % slower with it, so they keep
+:data:`COMPILER_OPTIONS`."""
+
+
+def jit_with_barriers(fun: Callable[..., Any], fast_compile: bool = False) -> Callable[..., Any]:
     """``equinox.filter_jit(fun)`` compiled with :data:`COMPILER_OPTIONS` where XLA can.
 
     Keeping optimisation barriers is outside XLA's usual CPU pipeline, and some programs (a
     barrier XLA decides to fuse, seen on scalar loops) fail to compile with "Unhandled opcode
     ... opt-barrier". Those are compiled again with the default pipeline, which removes the
-    barriers: the same results, without the speed-up; a warning says so.
+    barriers: the same results, without the speed-up; a warning says so. ``fast_compile``
+    uses :data:`FAST_COMPILE_OPTIONS`.
     """
     import warnings
 
     import equinox as eqx
 
-    fast = eqx.filter_jit(fun, compiler_options=COMPILER_OPTIONS)  # type: ignore[call-overload]
+    options = FAST_COMPILE_OPTIONS if fast_compile else COMPILER_OPTIONS
+    fast = eqx.filter_jit(fun, compiler_options=options)  # type: ignore[call-overload]
     safe = eqx.filter_jit(fun)
 
     @functools.wraps(fun)
     def wrapped(*args: Any, **kwargs: Any) -> Any:
         try:
             return fast(*args, **kwargs)
-        except jax.errors.JaxRuntimeError as exc:
-            if "opt-barrier" not in str(exc):
+        except (jax.errors.JaxRuntimeError, ValueError) as exc:
+            if not any(k in str(exc) for k in ("opt-barrier", *options)):
                 raise
             warnings.warn(
                 f"{getattr(fun, '__name__', 'function')}: XLA could not keep the optimisation "

@@ -577,7 +577,7 @@ class AbstractAccumulator(eqx.Module):
         """Fold one sample into the state."""
 
 
-_run_jit = jit_with_barriers(run_model)
+_run_jit = jit_with_barriers(run_model, fast_compile=True)
 
 
 def simulate(scenario: Scenario) -> Any:
