@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import jax.numpy as jnp
 import numpy as np
-from hypothesis import given
+from hypothesis import assume, given
 from hypothesis import strategies as st
 
 from morphquad import frames
@@ -96,6 +96,23 @@ def test_euler_rate_matrix_times_inverse_is_identity(e):
     # atol 1e-11: W contains 1/cos(pitch) up to ~14 at |pitch| = 1.5
     np.testing.assert_allclose(w @ winv, np.eye(3), atol=1e-11)
     np.testing.assert_allclose(winv @ w, np.eye(3), atol=1e-11)
+
+
+@given(quats)
+def test_euler_rate_matrix_inv_from_quat_equals_the_angle_route(q):
+    # reference: W^-1 at the Euler angles of q (sin/cos of the angles), an independent route;
+    # within 1e-6 of gimbal lock cos(asin(x)) loses digits there (that case is tested below)
+    assume(abs(float(frames.euler_from_quat(q)[1])) < np.pi / 2 - 1e-6)
+    expected = np.asarray(frames.euler_rate_matrix_inv(frames.euler_from_quat(q)))
+    got = np.asarray(frames.euler_rate_matrix_inv_from_quat(q))
+    np.testing.assert_allclose(got, expected, rtol=1e-9, atol=1e-9)
+
+
+def test_euler_rate_matrix_inv_from_quat_at_gimbal_lock():
+    q = frames.quat_from_euler(jnp.array([0.0, np.pi / 2, 0.3]))  # pitch = 90 deg: roll := 0
+    np.testing.assert_allclose(
+        frames.euler_rate_matrix_inv_from_quat(q), [[1, 0, -1], [0, 1, 0], [0, 0, 0]], atol=1e-7
+    )
 
 
 @given(st.tuples(st.floats(-3.0, 3.0), st.floats(-1.2, 1.2), st.floats(-3.0, 3.0)), omegas)

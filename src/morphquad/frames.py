@@ -152,6 +152,37 @@ def euler_rate_matrix_inv(euler: ArrayLike) -> Array:
     )
 
 
+def euler_rate_matrix_inv_from_quat(quat_wb: ArrayLike) -> Array:
+    """:func:`euler_rate_matrix_inv` at the ZYX Euler angles of a unit quaternion, without
+    trigonometric functions.
+
+    With ``R = R(quat_wb)``: ``sin(pitch) = -R[2, 0]``, ``cos(pitch) sin(roll) = R[2, 1]`` and
+    ``cos(pitch) cos(roll) = R[2, 2]``. At pitch = +-pi/2 (roll undefined) roll is taken as 0.
+    The plant evaluates this in every RK4 stage; the angle route cost seven transcendental
+    functions there.
+    """
+    q = jnp.asarray(quat_wb)
+    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    r20 = 2 * (x * z - w * y)
+    r21 = 2 * (y * z + w * x)
+    r22 = 1 - 2 * (x * x + y * y)
+    cp = jnp.sqrt(r21 * r21 + r22 * r22)
+    ok = cp > 1e-12
+    inv = 1.0 / jnp.where(ok, cp, 1.0)
+    sr = jnp.where(ok, r21 * inv, 0.0)
+    cr = jnp.where(ok, r22 * inv, 1.0)
+    sp = jnp.clip(-r20, -1.0, 1.0)
+    one, zero = jnp.ones_like(sr), jnp.zeros_like(sr)
+    return jnp.stack(
+        [
+            jnp.stack([one, zero, -sp], -1),
+            jnp.stack([zero, cr, r21], -1),
+            jnp.stack([zero, -sr, r22], -1),
+        ],
+        -2,
+    )
+
+
 def rot_z(angle: ArrayLike) -> Array:
     """Rotation about z by ``angle`` (rad), shape (..., 3, 3)."""
     a = jnp.asarray(angle)

@@ -40,8 +40,7 @@ from .actuators import rotor_speed_derivative
 from .airframe import Airframe, MassProperties, internal_angular_momentum, mass_properties
 from .allocation import effectiveness_matrix
 from .frames import (
-    euler_from_quat,
-    euler_rate_matrix_inv,
+    euler_rate_matrix_inv_from_quat,
     quat_derivative,
     quat_normalize,
     quat_to_rotmat,
@@ -185,9 +184,9 @@ def dynamics(
     e3 = jnp.array([0.0, 0.0, 1.0], w.dtype)
     wr = geo.effectiveness @ (state.rotor_speed**2)
     acc = options.gravity * e3 + (rot @ (-wr[0] * e3) + inp.force_w) / mp.mass
-    euler = euler_from_quat(state.quat_wb)
     h = j @ w
-    rhs = wr[1:] + inp.torque_b + j @ (euler_rate_matrix_inv(euler) @ inp.channel_accel)
+    w_inv = euler_rate_matrix_inv_from_quat(state.quat_wb)
+    rhs = wr[1:] + inp.torque_b + j @ (w_inv @ inp.channel_accel)
     if geo.inertia_rate is not None:
         rhs = rhs - geo.inertia_rate @ w
     if options.internal_momentum:
