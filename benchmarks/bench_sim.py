@@ -8,8 +8,8 @@ Cases
   and steps/s after compilation.
 - batch N: ``simulate_batch(..., summary_only=True)`` with the body mass varied, N = 1, 100,
   1000, 10000 drone runs in chunks of at most 1000 (durations per case in the JSON; the large
-  cases use shorter durations to keep the benchmark to a few minutes on a small CPU). Chunks of
-  >= 64 runs run scalarised (morphquad.scalarize); N = 1 runs in the array layout.
+  cases use shorter durations to keep the benchmark to a few minutes on a small CPU). They run
+  in the layout simulate_batch picks: scalarised from 2e7 drone-steps, so only N = 10000.
 - layouts: N = 1000 in the scalarised and in the array layout, same process, as a ratio.
 - crazyflow: the same hover task in crazyflow (if it installs and runs), as a ratio.
 """
@@ -106,19 +106,34 @@ def bench_batch(n: int, duration: float) -> dict:
     }
 
 
-def bench_layouts(n: int, duration: float) -> dict:
+def bench_layouts(n: int, duration: float, reps: int = 3) -> dict:
     """The same batch in the scalarised layout (the default for chunks of >= 64 runs) and in the
-    array layout (plain ``vmap``), in this process: the ratio isolates morphquad.scalarize."""
+    array layout (plain ``vmap``), in this process, runs interleaved and the best of ``reps``
+    kept for each (this VM's speed drifts by up to 2x over minutes): the ratio isolates
+    morphquad.scalarize."""
     import morphquad.montecarlo.batch as batch_mod
 
-    out: dict = {"n": n, "duration_s": duration}
-    saved = batch_mod.SCALARIZE_MIN_RUNS
+    sc = paper_case2(duration)
+    vary = {"airframe.body_mass": "scale_normal:0.05"}
+    layouts = {"scalarized": 0, "arrays": 10**18}  # SCALARIZE_MIN_DRONE_STEPS
+    out: dict = {"n": n, "duration_s": duration, "reps": reps}
+    saved = batch_mod.SCALARIZE_MIN_DRONE_STEPS
     try:
-        for name, threshold in (("scalarized", 1), ("arrays", 10**9)):
-            batch_mod.SCALARIZE_MIN_RUNS = threshold
-            out[name] = bench_batch(n, duration)
+        for name, threshold in layouts.items():  # compile both first
+            batch_mod.SCALARIZE_MIN_DRONE_STEPS = threshold
+            t0 = time.perf_counter()
+            simulate_batch(sc, n, vary=vary, summary_only=True, chunk_size=n)
+            out[name] = {"first_call_s": time.perf_counter() - t0, "run_s": float("inf")}
+        for _ in range(reps):
+            for name, threshold in layouts.items():
+                batch_mod.SCALARIZE_MIN_DRONE_STEPS = threshold
+                t0 = time.perf_counter()
+                simulate_batch(sc, n, vary=vary, summary_only=True, chunk_size=n)
+                out[name]["run_s"] = min(out[name]["run_s"], time.perf_counter() - t0)
     finally:
-        batch_mod.SCALARIZE_MIN_RUNS = saved
+        batch_mod.SCALARIZE_MIN_DRONE_STEPS = saved
+    for name in layouts:
+        out[name]["drone_steps_per_s"] = n * sc.n_steps / out[name]["run_s"]
     out["ratio_scalarized_over_arrays"] = (
         out["scalarized"]["drone_steps_per_s"] / out["arrays"]["drone_steps_per_s"]
     )
@@ -212,7 +227,7 @@ def main() -> None:
     }
     res["single"] = bench_single(10.0 * q)
     res["batch"] = [
-        bench_batch(n, d * q) for n, d in ((1, 10.0), (100, 10.0), (1000, 5.0), (10000, 1.0))
+        bench_batch(n, d * q) for n, d in ((1, 10.0), (100, 10.0), (1000, 5.0), (10000, 2.0))
     ]
     res["layouts"] = bench_layouts(1000, 1.0 * q)
     res["crazyflow"] = bench_crazyflow(2.0, res["single"]["steps_per_s"])

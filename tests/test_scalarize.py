@@ -121,6 +121,7 @@ def test_shared_expensive_values_are_kept_in_memory():
 
 def test_scalarized_batch_equals_looped_runs(monkeypatch):
     monkeypatch.setattr(batch_mod, "SCALARIZE_MIN_RUNS", 1)  # force the scalarised layout
+    monkeypatch.setattr(batch_mod, "SCALARIZE_MIN_DRONE_STEPS", 0)
     sc = SCENARIO.replace(duration=0.2)
     res = simulate_batch(sc, 2, seed=SEED, vary=VARY, chunk_size=2)
     for i in range(2):
@@ -154,6 +155,7 @@ def test_scalarized_batch_covers_the_scenario_features(which, monkeypatch):
     # wind with turbulence and sensor noise (gusty), rotor lag (lagged-hover), body-frame
     # force and torque, position ADRC and two monitors (custom): scalarised = looped runs
     monkeypatch.setattr(batch_mod, "SCALARIZE_MIN_RUNS", 1)
+    monkeypatch.setattr(batch_mod, "SCALARIZE_MIN_DRONE_STEPS", 0)
     sc = _custom_scenario() if which == "custom" else load_scenario(which).replace(duration=0.1)
     vary = {"airframe.body_mass": "scale_normal:0.05"}
     res = simulate_batch(sc, 2, seed=3, vary=vary, chunk_size=2)

@@ -46,9 +46,12 @@ __all__ = [
 ]
 
 SCALARIZE_MIN_RUNS = 64
-"""Chunks of at least this many runs are compiled scalarised (:mod:`morphquad.scalarize`):
-measured 2-3x faster per run on a CPU from about 100 runs, but slower to compile, so small
-chunks keep the array layout (docs/decisions.md)."""
+SCALARIZE_MIN_DRONE_STEPS = 20_000_000
+"""A study runs scalarised (:mod:`morphquad.scalarize`) when its chunks hold at least
+``SCALARIZE_MIN_RUNS`` runs and it simulates at least ``SCALARIZE_MIN_DRONE_STEPS`` drone-steps
+in all: measured on the 2-core CPU, the scalarised batch runs 1.4x faster (1.06 vs 0.78 million
+drone-steps/s, N = 1000) but compiles in 16 s instead of 9 s, which it earns back from about
+2e7 drone-steps (docs/decisions.md, benchmarks/README.md)."""
 
 METRICS = ("pos_rmse", "pos_peak", "att_rmse", "est_rms", "sat_time")
 """Names of the summary metrics (see :mod:`morphquad.montecarlo` for units and definitions)."""
@@ -192,6 +195,12 @@ def _chunk_layout(n_runs: int, chunk_size: int | None, summary_only: bool) -> tu
     return int(chunk_size), math.ceil(int(n_runs) / int(chunk_size))
 
 
+def _scalarized(scenario: Scenario, n_runs: int, chunk_size: int) -> bool:
+    return (
+        chunk_size >= SCALARIZE_MIN_RUNS and n_runs * scenario.n_steps >= SCALARIZE_MIN_DRONE_STEPS
+    )
+
+
 def compute_chunk(
     scenario: Scenario,
     n_runs: int,
@@ -227,7 +236,7 @@ def compute_chunk(
         keys,
         _paths(specs),
         summary_only,
-        int(chunk_size) >= SCALARIZE_MIN_RUNS,
+        _scalarized(scenario, int(n_runs), int(chunk_size)),
     )
     out = jax.device_get(out)
     n = idx.size
