@@ -30,7 +30,7 @@ import numpy as np
 
 import morphquad  # noqa: F401  (float64)
 from morphquad.disturbances import ChannelDisturbance, Sine
-from morphquad.montecarlo import simulate_batch
+from morphquad.montecarlo import compute_chunk, simulate_batch
 from morphquad.morphing import paper_schedule
 from morphquad.sim import Scenario, _run_jit, build_model
 
@@ -85,8 +85,8 @@ def bench_batch(n: int, duration: float) -> dict:
     vary = {"airframe.body_mass": "scale_normal:0.05"}
     chunk = min(n, 1000)
     rss0 = rss_mb()
-    t0 = time.perf_counter()
-    simulate_batch(sc, chunk, vary=vary, summary_only=True, chunk_size=chunk)  # compile
+    t0 = time.perf_counter()  # compile: the first chunk of this very study (same layout)
+    compute_chunk(sc, n, 0, chunk, vary=vary, summary_only=True)
     first = time.perf_counter() - t0
     t0 = time.perf_counter()
     res = simulate_batch(sc, n, vary=vary, summary_only=True, chunk_size=chunk)
@@ -151,7 +151,7 @@ def bench_memory(n: int, duration: float) -> dict:
     code = (
         "import json, resource, sys; sys.argv = ['x'];"
         "import morphquad; from benchmarks.bench_sim import paper_case2;"
-        "from morphquad.montecarlo import simulate_batch;"
+        "from morphquad.montecarlo import compute_chunk, simulate_batch;"
         f"r = simulate_batch(paper_case2({duration}), {n}, vary={{'airframe.body_mass': "
         "'scale_normal:0.05'}, summary_only=True, chunk_size=1000);"
         "print(json.dumps({'peak_rss_mb': resource.getrusage(resource.RUSAGE_SELF).ru_maxrss"
