@@ -13,7 +13,8 @@ import numpy as np
 import pytest
 
 import morphquad.montecarlo.batch as batch_mod
-from morphquad.montecarlo import scenario_for_run, simulate_batch
+from morphquad.errors import ConfigError
+from morphquad.montecarlo import run_study, scenario_for_run, simulate_batch
 from morphquad.observers import GPIObserver
 from morphquad.scalarize import COMPILER_OPTIONS, jit_with_barriers, scalarize, scan_scalarized
 from morphquad.scenario import load_scenario
@@ -119,11 +120,9 @@ def test_shared_expensive_values_are_kept_in_memory():
     assert "opt-barrier" not in plain.lower(V3).compile().as_text()
 
 
-def test_scalarized_batch_equals_looped_runs(monkeypatch):
-    monkeypatch.setattr(batch_mod, "SCALARIZE_MIN_RUNS", 1)  # force the scalarised layout
-    monkeypatch.setattr(batch_mod, "SCALARIZE_MIN_DRONE_STEPS", 0)
+def test_scalarized_batch_equals_looped_runs():
     sc = SCENARIO.replace(duration=0.2)
-    res = simulate_batch(sc, 2, seed=SEED, vary=VARY, chunk_size=2)
+    res = simulate_batch(sc, 2, seed=SEED, vary=VARY, chunk_size=2, layout="scalar")
     for i in range(2):
         single = simulate(scenario_for_run(sc, i, SEED, VARY))
         for name in ("pos_w", "euler", "rotor_command", "est_f", "f_true", "inertia"):
@@ -151,14 +150,12 @@ def _custom_scenario():
 
 
 @pytest.mark.parametrize("which", ["gusty", "lagged-hover", "custom"])
-def test_scalarized_batch_covers_the_scenario_features(which, monkeypatch):
+def test_scalarized_batch_covers_the_scenario_features(which):
     # wind with turbulence and sensor noise (gusty), rotor lag (lagged-hover), body-frame
     # force and torque, position ADRC and two monitors (custom): scalarised = looped runs
-    monkeypatch.setattr(batch_mod, "SCALARIZE_MIN_RUNS", 1)
-    monkeypatch.setattr(batch_mod, "SCALARIZE_MIN_DRONE_STEPS", 0)
     sc = _custom_scenario() if which == "custom" else load_scenario(which).replace(duration=0.1)
     vary = {"airframe.body_mass": "scale_normal:0.05"}
-    res = simulate_batch(sc, 2, seed=3, vary=vary, chunk_size=2)
+    res = simulate_batch(sc, 2, seed=3, vary=vary, chunk_size=2, layout="scalar")
     assert np.all(res.ok)
     for i in range(2):
         single = simulate(scenario_for_run(sc, i, 3, vary))
@@ -166,3 +163,18 @@ def test_scalarized_batch_covers_the_scenario_features(which, monkeypatch):
             np.testing.assert_allclose(
                 value[i], single[name], rtol=RTOL, atol=ATOL, err_msg=f"{which}: {name}"
             )
+
+
+def test_layout_policy_and_bad_layout(tmp_path):
+    sc = SCENARIO  # 400 steps
+    assert not batch_mod._scalarized(sc, 1000, 1000)  # 4e5 drone-steps: compile would dominate
+    assert batch_mod._scalarized(sc, 60_000, 1000)  # 2.4e7 drone-steps
+    assert not batch_mod._scalarized(sc, 60_000, 32)  # chunks too small to vectorise
+    assert batch_mod._scalarized(sc, 2, 2, "scalar") and not batch_mod._scalarized(
+        sc, 10**6, 1024, "array"
+    )
+    with pytest.raises(ConfigError, match="layout.*'auto', 'scalar' or 'array'"):
+        simulate_batch(sc, 2, layout="fast")  # type: ignore[arg-type]
+    run_study(sc, 2, tmp_path, max_chunks=0, layout="array", figures=False, progress=False)
+    with pytest.raises(ConfigError, match="another study.*layout"):
+        run_study(sc, 2, tmp_path, max_chunks=0, layout="scalar", figures=False, progress=False)

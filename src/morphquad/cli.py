@@ -128,6 +128,13 @@ def build_parser() -> argparse.ArgumentParser:
     mc.add_argument("--workers", type=int, default=None, help="local Dask cluster of N processes")
     mc.add_argument("--scheduler", default=None, help="address of a Dask scheduler")
     mc.add_argument("--no-progress", action="store_true")
+    mc.add_argument(
+        "--layout",
+        choices=("auto", "scalar", "array"),
+        default="auto",
+        help="compiled layout of the batch: scalar is faster per step, slower to compile "
+        "(auto: scalar from 2e7 drone-steps)",
+    )
     return p
 
 

@@ -91,6 +91,7 @@ def run_study_distributed(
     max_chunks: int | None = None,
     scenario_source: str | None = None,
     figures: bool = True,
+    layout: str = "auto",
 ) -> BatchResult:
     """:func:`morphquad.montecarlo.run_study` with its chunks run on Dask.
 
@@ -127,6 +128,7 @@ def run_study_distributed(
             scenario_source=scenario_source,
             executor=dask_executor(client),
             figures=figures,
+            layout=layout,  # type: ignore[arg-type]
         )
     finally:
         if own:

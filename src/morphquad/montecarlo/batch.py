@@ -10,7 +10,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from collections.abc import Callable, Mapping, Sequence
-from typing import Any
+from typing import Any, Literal
 
 import equinox as eqx
 import jax
@@ -195,7 +195,19 @@ def _chunk_layout(n_runs: int, chunk_size: int | None, summary_only: bool) -> tu
     return int(chunk_size), math.ceil(int(n_runs) / int(chunk_size))
 
 
-def _scalarized(scenario: Scenario, n_runs: int, chunk_size: int) -> bool:
+Layout = Literal["auto", "scalar", "array"]
+"""How a batch is compiled: ``"scalar"`` (:mod:`morphquad.scalarize`, faster per step, slower
+to compile), ``"array"`` (plain ``vmap``) or ``"auto"`` (scalar from ``SCALARIZE_MIN_DRONE_STEPS``
+drone-steps in chunks of at least ``SCALARIZE_MIN_RUNS`` runs). Results agree to rounding."""
+
+
+def _scalarized(scenario: Scenario, n_runs: int, chunk_size: int, layout: str = "auto") -> bool:
+    if layout not in ("auto", "scalar", "array"):
+        raise ConfigError(
+            "layout", layout, "'auto', 'scalar' or 'array'", "leave it 'auto' unless you time it"
+        )
+    if layout != "auto":
+        return layout == "scalar"
     return (
         chunk_size >= SCALARIZE_MIN_RUNS and n_runs * scenario.n_steps >= SCALARIZE_MIN_DRONE_STEPS
     )
@@ -210,6 +222,7 @@ def compute_chunk(
     seed: int = 0,
     vary: Mapping[str, str] | Sequence[str] | None = None,
     summary_only: bool = True,
+    layout: Layout = "auto",
 ) -> dict[str, Any]:
     """Runs ``[chunk_index * chunk_size, ...)`` of a study: a pure function of its arguments.
 
@@ -236,7 +249,7 @@ def compute_chunk(
         keys,
         _paths(specs),
         summary_only,
-        _scalarized(scenario, int(n_runs), int(chunk_size)),
+        _scalarized(scenario, int(n_runs), int(chunk_size), layout),
     )
     out = jax.device_get(out)
     n = idx.size
@@ -408,9 +421,13 @@ def _merge(
     scenario: Scenario, seed: int, specs: Sequence[_Spec], chunks: Sequence[Mapping[str, Any]]
 ) -> BatchResult:
     chunks = sorted(chunks, key=lambda c: int(c["index"][0]))
-    cat = lambda key: np.concatenate([np.asarray(c[key]) for c in chunks])  # noqa: E731
-    metrics = {m: np.concatenate([c["metrics"][m] for c in chunks]) for m in METRICS}
-    params = {s.path: np.concatenate([c["params"][s.path] for c in chunks]) for s in specs}
+
+    def join(arrays: list[Any], dtype: Any) -> np.ndarray:  # no chunk yet: an empty result
+        return np.concatenate(arrays) if arrays else np.zeros(0, dtype)
+
+    cat = lambda key: join([np.asarray(c[key]) for c in chunks], np.int64)  # noqa: E731
+    metrics = {m: join([c["metrics"][m] for c in chunks], np.float64) for m in METRICS}
+    params = {s.path: join([c["params"][s.path] for c in chunks], np.float64) for s in specs}
     logs = None
     if chunks and chunks[0].get("logs") is not None:
         logs = {k: np.concatenate([c["logs"][k] for c in chunks]) for k in chunks[0]["logs"]}
@@ -435,6 +452,7 @@ def simulate_batch(
     vary: Mapping[str, str] | Sequence[str] | None = None,
     summary_only: bool = False,
     chunk_size: int | None = None,
+    layout: Layout = "auto",
 ) -> BatchResult:
     """Simulate ``n_runs`` variations of a scenario in compiled, vmapped chunks.
 
@@ -448,15 +466,24 @@ def simulate_batch(
             the duration) instead of the full time series.
         chunk_size: runs per compiled call (default 1024 with ``summary_only``, else 16); memory
             grows with it.
+        layout: ``"auto"``, ``"scalar"`` or ``"array"`` (see :data:`Layout`).
 
     Returns:
         :class:`BatchResult`; diverging runs carry their status, the others are unaffected.
     """
     specs = parse_vary(vary)
     size, n_chunks = _chunk_layout(n_runs, chunk_size, summary_only)
+    _scalarized(scenario, int(n_runs), size, layout)  # checks ``layout`` before any work
     chunks = [
         compute_chunk(
-            scenario, int(n_runs), c, size, seed=seed, vary=vary, summary_only=summary_only
+            scenario,
+            int(n_runs),
+            c,
+            size,
+            seed=seed,
+            vary=vary,
+            summary_only=summary_only,
+            layout=layout,
         )
         for c in range(n_chunks)
     ]

@@ -21,7 +21,15 @@ import numpy as np
 
 from ..errors import ConfigError
 from ..sim import Scenario
-from .batch import METRICS, BatchResult, _chunk_layout, _merge, compute_chunk
+from .batch import (
+    METRICS,
+    BatchResult,
+    Layout,
+    _chunk_layout,
+    _merge,
+    _scalarized,
+    compute_chunk,
+)
 from .vary import _vary_dict, parse_vary
 
 __all__ = ["Executor", "main", "run_study", "write_report"]
@@ -114,6 +122,7 @@ def run_study(
     scenario_source: str | None = None,
     executor: Executor | None = None,
     figures: bool = True,
+    layout: Layout = "auto",
 ) -> BatchResult:
     """A resumable summary-only study written chunk by chunk under ``out``.
 
@@ -133,12 +142,14 @@ def run_study(
         executor: ``executor(task, chunk_indices)`` yielding ``(index, result)`` in any order;
             default serial (see :mod:`morphquad.distributed`).
         figures: write the figures (matplotlib, Agg backend).
+        layout: how the chunks are compiled (:data:`~morphquad.montecarlo.batch.Layout`).
 
     Raises:
         ConfigError: ``out`` holds a different study.
     """
     specs = parse_vary(vary)
     size, n_chunks = _chunk_layout(n_runs, chunk_size, True)
+    _scalarized(scenario, int(n_runs), size, layout)  # checks ``layout``
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     manifest = {
@@ -153,6 +164,7 @@ def run_study(
         "metrics": list(METRICS),
         "duration": scenario.duration,
         "dt": scenario.dt,
+        "layout": layout,
     }
     mpath = out / "manifest.json"
     if mpath.exists():
@@ -177,7 +189,7 @@ def run_study(
     if max_chunks is not None:
         todo = todo[: max(int(max_chunks), 0)]
     bar = _Progress(int(n_runs), sum(r["index"].size for r in done.values()), progress)
-    task = _ChunkTask(scenario, int(n_runs), size, int(seed), tuple(s.text for s in specs))
+    task = _ChunkTask(scenario, int(n_runs), size, int(seed), tuple(s.text for s in specs), layout)
     try:
         for c, res in (executor or _serial)(task, todo):
             _save_chunk(_chunk_path(out, c), res)
@@ -200,6 +212,7 @@ class _ChunkTask:
     chunk_size: int
     seed: int
     vary: tuple[str, ...]
+    layout: Layout = "auto"
 
     def __call__(self, chunk_index: int) -> dict[str, Any]:
         return compute_chunk(
@@ -210,6 +223,7 @@ class _ChunkTask:
             seed=self.seed,
             vary=list(self.vary),
             summary_only=True,
+            layout=self.layout,
         )
 
 
@@ -291,6 +305,7 @@ def main(args: Any) -> int:
         chunk_size=args.chunk,
         progress=not args.no_progress,
         scenario_source=str(args.scenario),
+        layout=args.layout,
     )
     if args.workers is not None or args.scheduler is not None:
         from ..distributed import run_study_distributed
