@@ -7,6 +7,8 @@ evaluation path: no object arrays, XLA's own dot/reduce kernels). Sums are reass
 
 from __future__ import annotations
 
+import warnings
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -102,8 +104,12 @@ def test_scan_scalarized_equals_scan_for_an_observer():
     ref_state, ref_f = jax.lax.scan(body, s0, ys)
     # a scalar loop (no vmap): XLA fuses a barrier here and cannot compile it; the wrapper
     # compiles it again without barriers and warns
+    run = jit_with_barriers(lambda s, y: scan_scalarized(body, s, y))
     with pytest.warns(RuntimeWarning, match="barriers"):
-        state, f = jit_with_barriers(lambda s, y: scan_scalarized(body, s, y))(s0, ys)
+        state, f = run(s0, ys)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # the second call goes straight to the safe compile
+        run(s0, ys)
     np.testing.assert_allclose(f, ref_f, rtol=1e-11, atol=1e-12)
     np.testing.assert_allclose(state, ref_state, rtol=1e-11, atol=1e-12)
 

@@ -529,13 +529,30 @@ def jit_with_barriers(fun: Callable[..., Any], fast_compile: bool = False) -> Ca
     fast = eqx.filter_jit(fun, compiler_options=options)  # type: ignore[call-overload]
     safe = eqx.filter_jit(fun)
 
+    failed: set[Any] = set()  # call signatures that failed once go straight to ``safe``
+
+    def signature(args: Any, kwargs: Any) -> Any:
+        leaves, treedef = jax.tree_util.tree_flatten((args, kwargs))
+        parts = tuple(
+            (jnp.shape(x), str(jnp.result_type(x))) if eqx.is_array(x) else x for x in leaves
+        )
+        try:
+            hash(parts)
+        except TypeError:
+            return treedef
+        return treedef, parts
+
     @functools.wraps(fun)
     def wrapped(*args: Any, **kwargs: Any) -> Any:
+        key = signature(args, kwargs)
+        if key in failed:
+            return safe(*args, **kwargs)
         try:
             return fast(*args, **kwargs)
         except (jax.errors.JaxRuntimeError, ValueError) as exc:
             if not any(k in str(exc) for k in ("opt-barrier", *options)):
                 raise
+            failed.add(key)
             warnings.warn(
                 f"{getattr(fun, '__name__', 'function')}: XLA could not keep the optimisation "
                 "barriers; compiled without them (same results, slower)",
