@@ -12,6 +12,7 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
+import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 from jax import Array
@@ -342,6 +343,12 @@ def airframe_from_dict(data: dict[str, Any], source: str | None = None) -> Airfr
     return af
 
 
+@eqx.filter_jit
+def _grid_geometry(af: Airframe, mesh: Array) -> tuple[Array, Array]:
+    # one compiled call: evaluated op by op, the check compiled ~50 small programs (1.2 s)
+    return rotor_positions(af, mesh), mass_properties(af, mesh).inertia
+
+
 def _check_reachable_shapes(af: Airframe, source: str | None) -> None:
     """Check every reachable shape (grid over the arm range) is non-singular and has a PD inertia.
 
@@ -350,7 +357,7 @@ def _check_reachable_shapes(af: Airframe, source: str | None) -> None:
     """
     grid = np.linspace(float(af.arm_min), float(af.arm_max), 7)
     mesh = np.stack(np.meshgrid(grid, grid, grid, grid, indexing="ij"), -1).reshape(-1, 4)
-    r = np.asarray(rotor_positions(af, jnp.asarray(mesh)))
+    r, j = (np.asarray(x) for x in _grid_geometry(af, jnp.asarray(mesh)))
     d13 = r[:, 0, :2] - r[:, 2, :2]
     d24 = r[:, 1, :2] - r[:, 3, :2]
     cross = np.abs(d13[:, 0] * d24[:, 1] - d13[:, 1] * d24[:, 0])
@@ -366,7 +373,6 @@ def _check_reachable_shapes(af: Airframe, source: str | None) -> None:
             "move the hinges off the body centre (hinge_offset > 0) or narrow the arm limits",
             source,
         )
-    j = np.asarray(mass_properties(af, jnp.asarray(mesh)).inertia)
     ev = np.linalg.eigvalsh(j)
     if np.any(ev[:, 0] <= 0):
         bad = int(np.argmin(ev[:, 0]))
