@@ -6,6 +6,7 @@ import importlib.util
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
@@ -40,3 +41,23 @@ def test_first_study(capsys):
     gpi, pd = rows["GPI (m=4)"], rows["PD"]
     assert pd["max_horizontal_m"] > 10 * gpi["max_horizontal_m"]
     assert "ESO (m=1)" in capsys.readouterr().out
+
+
+def test_user_observer_runs_in_a_scalarised_batch():
+    # a user's component needs nothing to run in the scalarised layout: it equals looped runs
+    from morphquad.disturbances import ChannelDisturbance, Sine
+    from morphquad.montecarlo import scenario_for_run, simulate_batch
+    from morphquad.sim import ControllerConfig, Scenario, simulate
+
+    obs = _load("custom_observer").PlacedESO()
+    sc = Scenario(
+        name="user-observer",
+        duration=0.2,
+        disturbance=ChannelDisturbance(roll=Sine(8.0, 2.0)),
+        controller=ControllerConfig(observer=obs),
+    )
+    vary = {"airframe.body_mass": "scale_normal:0.05"}
+    res = simulate_batch(sc, 2, seed=1, vary=vary, chunk_size=2, layout="scalar")
+    single = simulate(scenario_for_run(sc, 1, 1, vary))
+    np.testing.assert_allclose(res.logs["est_f"][1], single["est_f"], rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(res.logs["pos_w"][1], single["pos_w"], rtol=1e-9, atol=1e-12)
