@@ -144,7 +144,8 @@ def bench_memory(n: int, duration: float) -> dict:
     """Peak RSS of a summary-only study of ``n`` runs, measured in a fresh process.
 
     In summary mode the metrics are accumulated in the scan carry, so memory does not depend on
-    the duration: the cases at two durations show it, and the 10 s figure follows.
+    the duration: the cases at two durations show it, and the 10 s figure follows. Measured in
+    the scalarised layout, the one ``layout="auto"`` picks for 100 000 runs of 10 s.
     """
     import subprocess
 
@@ -153,7 +154,7 @@ def bench_memory(n: int, duration: float) -> dict:
         "import morphquad; from benchmarks.bench_sim import paper_case2;"
         "from morphquad.montecarlo import compute_chunk, simulate_batch;"
         f"r = simulate_batch(paper_case2({duration}), {n}, vary={{'airframe.body_mass': "
-        "'scale_normal:0.05'}, summary_only=True, chunk_size=1000);"
+        "'scale_normal:0.05'}, summary_only=True, chunk_size=1000, layout='scalar');"
         "print(json.dumps({'peak_rss_mb': resource.getrusage(resource.RUSAGE_SELF).ru_maxrss"
         " / 1024, 'failed': int((~r.ok).sum())}))"
     )
