@@ -61,6 +61,7 @@ CASES = {
         (V3,),
     ),
     "constant_index": (lambda v: v[jnp.array(1)] + v[-1], (V3,)),
+    "transposing_reshape": (lambda a: jax.lax.reshape(a, (4, 4), dimensions=(1, 0)) * 2.0, (A4,)),
     "traced_index": (lambda v, k: v[k] * 2.0, (V3, jnp.array(2))),
     "while_loop": (
         lambda v: jax.lax.while_loop(lambda c: c[0] < 3, lambda c: (c[0] + 1, c[1] * v), (0, v)),

@@ -330,7 +330,7 @@ def _broadcast_in_dim(prim: Any, xs: list[np.ndarray], params: dict, avals: list
 
 def _reshape(prim: Any, xs: list[np.ndarray], params: dict, avals: list[Any]) -> Any:
     if params.get("dimensions") is not None:
-        raise NotImplementedError
+        raise _FallbackError  # a transposing reshape: evaluate it on the whole array
     return xs[0].reshape(tuple(params["new_sizes"]))
 
 
