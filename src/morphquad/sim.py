@@ -304,8 +304,10 @@ class SimModel(eqx.Module):
     plant: PlantOptions = eqx.field(static=True)
     limits: DivergenceLimits = eqx.field(static=True)
     noisy: bool = eqx.field(static=True, default=True)
-    scalarized: bool = eqx.field(static=True, default=False)
     """False when every sensor noise level is zero: no random numbers are drawn per sample."""
+    scalarized: bool = eqx.field(static=True, default=False)
+    """Run the time loop scalarised (:func:`morphquad.scalarize.scan_scalarized`): faster in
+    large vmapped batches, slower alone; :func:`~morphquad.montecarlo.simulate_batch` sets it."""
 
 
 def _has_noise(noise: SensorNoise) -> bool:
