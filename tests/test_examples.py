@@ -43,6 +43,7 @@ def test_first_study(capsys):
     assert "ESO (m=1)" in capsys.readouterr().out
 
 
+@pytest.mark.slow  # compiles a scalarised batch (~20 s on 2 cores)
 def test_user_observer_runs_in_a_scalarised_batch():
     # a user's component needs nothing to run in the scalarised layout: it equals looped runs
     from morphquad.disturbances import ChannelDisturbance, Sine

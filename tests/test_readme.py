@@ -38,3 +38,12 @@ def test_test_command_is_verbatim_in_ci():
     assert second.endswith("python -m pytest")
     ci_lines = [line.strip() for line in (ROOT / ".ci" / "run").read_text().splitlines()]
     assert second in ci_lines
+
+
+def test_ci_runs_the_slow_tests_too():
+    # the README's command leaves out tests marked slow (pyproject addopts); CI must run them
+    ci_lines = [line.strip() for line in (ROOT / ".ci" / "run").read_text().splitlines()]
+    assert "python -m pytest -m slow" in ci_lines
+    opts = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["pytest"]["ini_options"]
+    assert "-m 'not slow'" in opts["addopts"]
+    assert any(m.startswith("slow:") for m in opts["markers"])

@@ -127,6 +127,7 @@ def test_shared_expensive_values_are_kept_in_memory():
     assert "opt-barrier" not in plain.lower(V3).compile().as_text()
 
 
+@pytest.mark.slow  # compiles a scalarised batch (~20 s on 2 cores)
 def test_scalarized_batch_equals_looped_runs():
     sc = SCENARIO.replace(duration=0.2)
     res = simulate_batch(sc, 2, seed=SEED, vary=VARY, chunk_size=2, layout="scalar")
@@ -156,6 +157,7 @@ def _custom_scenario():
     )
 
 
+@pytest.mark.slow  # one scalarised batch compile per case (~20 s each on 2 cores)
 @pytest.mark.parametrize("which", ["gusty", "lagged-hover", "custom"])
 def test_scalarized_batch_covers_the_scenario_features(which):
     # wind with turbulence and sensor noise (gusty), rotor lag (lagged-hover), body-frame
