@@ -26,6 +26,7 @@ from .airframe import Airframe, mass_properties
 from .allocation import AllocationResult, allocate, effectiveness_matrix
 from .frames import wrap_angle
 from .observers import AbstractObserver, Estimate
+from .plant import GRAVITY
 
 
 class ChannelRef(eqx.Module):
@@ -175,7 +176,7 @@ def attitude_from_acceleration(
     acc_w: Array,
     yaw: Array,
     mass: Array,
-    gravity: float = 9.81,
+    gravity: float = GRAVITY,
     mapping: Literal["exact", "small_angle"] = "exact",
 ) -> tuple[Array, Array, Array]:
     """Thrust (N) and roll, pitch set points (rad) that realise ``acc_w`` (NED, m/s^2) at ``yaw``.
@@ -202,7 +203,7 @@ def attitude_from_acceleration(
 
 
 def limit_tilt(
-    acc_w: Array, max_tilt: float, gravity: float = 9.81, min_thrust_g: float = 0.2
+    acc_w: Array, max_tilt: float, gravity: float = GRAVITY, min_thrust_g: float = 0.2
 ) -> Array:
     """Limit an acceleration command so that the thrust direction tilts at most ``max_tilt`` (rad).
 
@@ -296,7 +297,8 @@ class CascadeController(eqx.Module):
         max_tilt: tilt limit of the thrust direction (rad).
         max_thrust_fraction: thrust limit as a fraction of ``4 c_t omega_max^2``.
         allocation_strategy, allocation_rows: see :func:`morphquad.allocation.allocate`.
-        gravity: m/s^2.
+        gravity: m/s^2; :func:`~morphquad.sim.build_model` passes the plant's
+            (:attr:`PlantOptions.gravity`), so the thrust feed-forward matches the world.
     """
 
     airframe: Airframe
@@ -313,7 +315,7 @@ class CascadeController(eqx.Module):
         static=True, default="prioritized"
     )
     allocation_rows: Literal["signed", "paper"] = eqx.field(static=True, default="signed")
-    gravity: float = eqx.field(static=True, default=9.81)
+    gravity: float = eqx.field(static=True, default=GRAVITY)
 
     def input_gains(self, arm_angle: Array) -> Array:
         """Input gain ``b`` of roll, pitch, yaw (1/(kg m^2)) at the given arm angles."""

@@ -61,6 +61,9 @@ class ExitStatus(enum.Enum):
     DIVERGED = "state left the safe envelope (position, attitude rate or speed too large)"
     NAN = "a state became NaN or infinite"
     SINGULAR_ALLOCATION = "the allocation matrix became singular during the run"
+    INVALID_PARAMETERS = (
+        "not simulated: a drawn parameter failed the validator a scenario file would apply"
+    )
 
     @property
     def code(self) -> int:

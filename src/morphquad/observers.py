@@ -29,6 +29,7 @@ error: an ulp of a 2 rad angle seen through the observer's large noise gain) out
 from __future__ import annotations
 
 import abc
+import copy
 import math
 import warnings
 from collections.abc import Sequence
@@ -315,6 +316,48 @@ class GPIObserver(AbstractObserver):
         self._phi = jnp.asarray(phi, self.dtype)
         self._gamma = jnp.asarray(gam, self.dtype)
         self._gain = jnp.asarray(k, self.dtype)
+
+    def rescaled(self, scale: float) -> GPIObserver:
+        """The same observer with its state stored as ``X_i / scale^i`` (``scale`` in rad/s).
+
+        With ``T = diag((self.scale / scale)^i)`` the matrices become ``Phi' = T Phi T^-1``,
+        ``Gamma' = T Gamma``, ``L' = T L`` (exact up to rounding; ``T_00 = 1`` keeps the x1 offset
+        and the innovation unchanged), so the estimates are those of ``self``.
+        """
+        s = _positive("scale", scale, "rad/s")
+        t = (self.scale / s) ** np.arange(self.extended_states + 2)
+        phi = np.asarray(self._phi, np.float64)
+        out = copy.copy(self)
+        object.__setattr__(out, "scale", s)
+        object.__setattr__(out, "_phi", jnp.asarray(t[:, None] * phi / t[None, :], self.dtype))
+        object.__setattr__(
+            out, "_gamma", jnp.asarray(t * np.asarray(self._gamma, np.float64), self.dtype)
+        )
+        object.__setattr__(
+            out, "_gain", jnp.asarray(t * np.asarray(self._gain, np.float64), self.dtype)
+        )
+        return out
+
+    def with_bandwidth(
+        self, bandwidth: float, gains: ArrayLike | None = None, allow_unstable: bool = False
+    ) -> GPIObserver:
+        """This observer redesigned for another ``bandwidth`` (rad/s), in this one's state scaling.
+
+        The order, sample time, discretisation and dtype are kept, and so is :attr:`scale`: every
+        static field but ``bandwidth`` equals this observer's, so the array leaves of observers
+        of different bandwidths stack along a run axis (a Monte-Carlo batch varies the bandwidth
+        this way). ``gains``: explicit gains at the new bandwidth (None: binomial).
+        """
+        new = GPIObserver(
+            self.extended_states,
+            bandwidth,
+            self.dt,
+            self.discretization,  # type: ignore[arg-type]
+            gains=gains,
+            allow_unstable=allow_unstable,
+            dtype=self.dtype,
+        )
+        return new.rescaled(self.scale)
 
     def init(self, y0: ArrayLike) -> jax.Array:
         """Initial state: ``x1_hat = y0`` (rad), all else zero (avoids peaking)."""

@@ -19,38 +19,43 @@ truncated there (no traceback).
 from __future__ import annotations
 
 import abc
-import dataclasses
 from collections.abc import Callable
-from typing import Any, Literal
+from typing import Any
 
 import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
 from jax import Array
-from jax.typing import ArrayLike
 
 from .actuators import clip_rotor_speed, servo_rate
 from .airframe import Airframe
+
+# --------------------------------------------------------------------------------------------
+# Configuration: the dataclasses live in morphquad.config (one set of validators); re-exported here
+from .config.scenario import (  # noqa: E402
+    ControllerConfig,
+    DivergenceLimits,
+    InitialConditions,
+    ObserverConfig,
+    Scenario,
+    SensorNoise,
+)
 from .controllers import (
-    AbstractChannelController,
-    ADRCChannel,
     CascadeController,
     Measurement,
-    PDChannel,
 )
 from .disturbances import (
-    DEFAULT_DRAG_COEFFS,
     ChannelDisturbance,
     ForceTorque,
     Wind,
     drag_force,
     wind_series,
 )
-from .errors import ConfigError, ExitStatus
+from .errors import ExitStatus
 from .frames import euler_from_quat, euler_rate_matrix, quat_to_rotmat
 from .morphing import AbstractMorphSchedule, Hold
-from .observers import ESO, AbstractObserver, GPIObserver, NonlinearESO, paper_gains
+from .observers import AbstractObserver
 from .plant import (
     PlantInput,
     PlantOptions,
@@ -63,218 +68,19 @@ from .plant import (
 from .references import AbstractReference, Setpoints
 from .scalarize import jit_with_barriers, scan_scalarized
 
-# --------------------------------------------------------------------------------------------
-# Configuration
-
-
-@dataclasses.dataclass(frozen=True)
-class ObserverConfig:
-    """Observer settings.
-
-    Attributes:
-        kind: ``"gpi"`` (any order), ``"eso"`` (GPI with one extended state) or ``"nleso"``.
-        extended_states: ``m`` for ``"gpi"`` (4 in the paper).
-        bandwidth: ``w0`` (rad/s).
-        discretization: ``"zoh"`` (exact, default) or ``"euler"``.
-        gains: ``"binomial"`` or ``"paper"`` (the printed, unstable set; needs allow_unstable).
-        allow_unstable: build an unstable design with a warning instead of an error.
-    """
-
-    kind: Literal["gpi", "eso", "nleso"] = "gpi"
-    extended_states: int = 4
-    bandwidth: float = 50.0
-    discretization: Literal["zoh", "euler"] = "zoh"
-    gains: Literal["binomial", "paper"] = "binomial"
-    allow_unstable: bool = False
-
-    def build(self, dt: float) -> AbstractObserver:
-        """The observer for sample time ``dt`` (s)."""
-        if self.kind == "nleso":
-            return NonlinearESO(bandwidth=self.bandwidth, dt=dt)
-        if self.kind == "eso":
-            return ESO(bandwidth=self.bandwidth, dt=dt, discretization=self.discretization)
-        gains = paper_gains(self.bandwidth) if self.gains == "paper" else None
-        m = 4 if self.gains == "paper" else self.extended_states
-        return GPIObserver(
-            extended_states=m,
-            bandwidth=self.bandwidth,
-            dt=dt,
-            discretization=self.discretization,
-            gains=gains,
-            allow_unstable=self.allow_unstable,
-        )
-
-
-@dataclasses.dataclass(frozen=True)
-class ControllerConfig:
-    """Controller settings of a scenario (defaults: NOTES.md section 3 and C9, C13, C14).
-
-    Attributes:
-        attitude: ``"adrc"`` (Eq. 21 with :attr:`observer`) or ``"pd"`` (the paper's baseline).
-        observer: the attitude channels' observer.
-        kp, kd: attitude gains (1/s^2, 1/s); 100 and 20 in the paper.
-        position: ``"pd"`` or ``"adrc"`` outer loop; gains ``position_kp``, ``position_kd``.
-        position_observer: observer of the position channels when ``position = "adrc"``.
-        b_mode: ``"inertia"``, ``"paper"`` or ``"nominal"`` (see CascadeController).
-        rate_source: ``"measured"`` or ``"observer"`` rate for e' (C14).
-        mapping: ``"exact"`` or ``"small_angle"`` (C13).
-        max_tilt_deg: tilt limit (deg).
-        allocation: ``"prioritized"`` or ``"unbounded"`` (C12); ``allocation_rows``
-            ``"signed"`` or ``"paper"`` (C11).
-        monitors: passive observers run on every attitude channel beside the controller's, fed
-            the same measurements and applied inputs (e.g. an ESO to compare with the GPI).
-
-    Plugging in your own components: ``attitude`` (or ``position``) may be a tuple of three
-    :class:`~morphquad.controllers.AbstractChannelController` instances (roll, pitch, yaw; or
-    x, y, z), and ``observer`` may be any :class:`~morphquad.observers.AbstractObserver`
-    instance used by the ADRC channels (see ``examples/``).
-    """
-
-    attitude: Literal["adrc", "pd"] | tuple[AbstractChannelController, ...] = "adrc"
-    observer: ObserverConfig | AbstractObserver = ObserverConfig()
-    kp: float = 100.0
-    kd: float = 20.0
-    position: Literal["pd", "adrc"] | tuple[AbstractChannelController, ...] = "pd"
-    position_kp: float = 4.0
-    position_kd: float = 4.0
-    position_observer: ObserverConfig = ObserverConfig(kind="eso", bandwidth=10.0)
-    b_mode: Literal["inertia", "paper", "nominal"] = "inertia"
-    rate_source: Literal["measured", "observer"] = "measured"
-    mapping: Literal["exact", "small_angle"] = "exact"
-    max_tilt_deg: float = 35.0
-    allocation: Literal["prioritized", "unbounded"] = "prioritized"
-    allocation_rows: Literal["signed", "paper"] = "signed"
-    monitors: tuple[ObserverConfig, ...] = ()
-
-    def build(self, airframe: Airframe, dt: float) -> CascadeController:
-        """The cascade controller for ``airframe`` and sample time ``dt`` (s)."""
-
-        def channel(kind: Any, kp: float, kd: float, obs: Any, angle: bool, i: int) -> Any:
-            if isinstance(kind, tuple | list):  # the user's own channel controllers
-                return kind[i]
-            if kind == "pd":
-                return PDChannel(kp, kd, angle=angle)
-            observer = obs if isinstance(obs, AbstractObserver) else obs.build(dt)
-            return ADRCChannel(observer, kp, kd, rate_source=self.rate_source, angle=angle)
-
-        att = tuple(
-            channel(self.attitude, self.kp, self.kd, self.observer, i == 2, i) for i in range(3)
-        )
-        pos = tuple(
-            channel(
-                self.position, self.position_kp, self.position_kd, self.position_observer, False, i
-            )
-            for i in range(3)
-        )
-        return CascadeController(
-            airframe=airframe,
-            attitude=att,  # type: ignore[arg-type]
-            position=pos,  # type: ignore[arg-type]
-            dt=dt,
-            b_mode=self.b_mode,
-            mapping=self.mapping,
-            max_tilt=float(np.deg2rad(self.max_tilt_deg)),
-            allocation_strategy=self.allocation,
-            allocation_rows=self.allocation_rows,
-        )
-
-
-@dataclasses.dataclass(frozen=True)
-class InitialConditions:
-    """Initial plant state (SI, NED/FRD); arm angles in rad; rotors start at hover speed."""
-
-    pos_w: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    vel_w: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    euler: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    omega_b: tuple[float, float, float] = (0.0, 0.0, 0.0)
-
-
-class SensorNoise(eqx.Module):
-    """Gaussian measurement noise standard deviations (0 = none).
-
-    Attributes:
-        position: m. velocity: m/s. angle: rad. rate: rad/s.
-    """
-
-    position: ArrayLike = eqx.field(converter=jnp.asarray, default=0.0)
-    velocity: ArrayLike = eqx.field(converter=jnp.asarray, default=0.0)
-    angle: ArrayLike = eqx.field(converter=jnp.asarray, default=0.0)
-    rate: ArrayLike = eqx.field(converter=jnp.asarray, default=0.0)
-
-
-@dataclasses.dataclass(frozen=True)
-class DivergenceLimits:
-    """A run is ended as DIVERGED once it leaves these limits.
-
-    Attributes:
-        position: m from the origin. speed: m/s. rate: body rate (rad/s). tilt_deg: deg.
-    """
-
-    position: float = 1.0e3
-    speed: float = 100.0
-    rate: float = 60.0
-    tilt_deg: float = 89.0
-
-
-@dataclasses.dataclass(frozen=True)
-class Scenario:
-    """A complete simulation case. Build one in code or with :func:`morphquad.load_scenario`.
-
-    Attributes:
-        name: scenario name; description: free text.
-        airframe: the simulated vehicle (also the controller's model unless
-            ``controller_airframe`` is given).
-        duration: simulated time (s). dt: control and plant sample time (s).
-        plant_substeps: RK4 steps per control sample.
-        initial: initial state; the arms start at ``morph(0)``.
-        reference: position/yaw reference.
-        morph: arm-angle command schedule (the servo follows it within its limits).
-        disturbance: channel angular-acceleration disturbances (rad/s^2).
-        force_torque: external force and torque (N, N m) in body or world frame.
-        wind: wind model acting through the linear drag ``drag_coeffs`` (N s/m, body axes).
-        noise: sensor noise; seed: its random seed (also of the turbulence).
-        controller: controller settings.
-        plant: plant modelling options.
-        limits: divergence limits.
-        controller_airframe: the controller's model of the vehicle (model mismatch studies).
-    """
-
-    name: str = "custom"
-    airframe: Airframe | None = None
-    duration: float = 10.0
-    dt: float = 1e-3
-    plant_substeps: int = 1
-    initial: InitialConditions = InitialConditions()
-    reference: AbstractReference | None = None
-    morph: AbstractMorphSchedule | None = None
-    disturbance: ChannelDisturbance = dataclasses.field(default_factory=ChannelDisturbance)
-    force_torque: ForceTorque = dataclasses.field(default_factory=ForceTorque)
-    wind: Wind | None = None
-    drag_coeffs: tuple[float, float, float] = DEFAULT_DRAG_COEFFS
-    noise: SensorNoise = dataclasses.field(default_factory=SensorNoise)
-    seed: int = 0
-    controller: ControllerConfig = ControllerConfig()
-    plant: PlantOptions = PlantOptions()
-    limits: DivergenceLimits = DivergenceLimits()
-    controller_airframe: Airframe | None = None
-    description: str = ""
-
-    def __post_init__(self) -> None:
-        if not self.duration > 0:
-            raise ConfigError("duration", self.duration, "a duration > 0 s")
-        if not 0 < self.dt <= 0.05:
-            raise ConfigError("dt", self.dt, "a sample time in (0, 0.05] s", "e.g. dt = 0.001")
-        if not isinstance(self.plant_substeps, int) or self.plant_substeps < 1:
-            raise ConfigError("plant_substeps", self.plant_substeps, "an integer >= 1")
-
-    @property
-    def n_steps(self) -> int:
-        """Number of control samples."""
-        return int(round(self.duration / self.dt))
-
-    def replace(self, **changes: Any) -> Scenario:
-        """A copy with some fields changed."""
-        return dataclasses.replace(self, **changes)
+__all__ = [
+    "AbstractAccumulator",
+    "ControllerConfig",
+    "DivergenceLimits",
+    "InitialConditions",
+    "ObserverConfig",
+    "Scenario",
+    "SensorNoise",
+    "SimModel",
+    "build_model",
+    "run_model",
+    "simulate",
+]
 
 
 # --------------------------------------------------------------------------------------------
@@ -323,7 +129,7 @@ def build_model(scenario: Scenario) -> SimModel:
     f = jnp.float64
     return SimModel(
         airframe=af,
-        controller=scenario.controller.build(ctrl_af, scenario.dt),
+        controller=scenario.controller.build(ctrl_af, scenario.dt, scenario.plant.gravity),
         monitors=tuple(m.build(scenario.dt) for m in scenario.controller.monitors),
         reference=scenario.reference
         if scenario.reference is not None

@@ -10,11 +10,13 @@ import dataclasses
 from typing import Any, Literal
 
 import equinox as eqx
+import jax
 import jax.numpy as jnp
 import numpy as np
 from jax import Array
 
-from ..errors import ConfigError, unknown_key_error
+from ..config.validators import AIRFRAME_FIELDS, check_airframe, check_choice, is_tracer
+from ..errors import unknown_key_error
 
 __all__ = ["HEADING0", "HINGE_SIGNS", "Airframe"]
 
@@ -24,12 +26,22 @@ HINGE_SIGNS = np.array([[1.0, -1.0], [1.0, 1.0], [-1.0, 1.0], [-1.0, -1.0]])
 """Quadrant of each hinge: (+h, -h), (+h, +h), (-h, +h), (-h, -h) (NOTES.md section 3)."""
 
 
+InertiaModel = Literal["full", "diagonal"]
+ArmRotation = Literal["heading", "paper"]
+MotorOffset = Literal["l", "paper"]
+_OPTIONS = {"inertia_model": InertiaModel, "arm_rotation": ArmRotation, "motor_offset": MotorOffset}
+
+
 class Airframe(eqx.Module):
     """Physical parameters of a morphing quadrotor (SI units, FRD body frame).
 
     Numeric fields are arrays, so a batch of airframes can be built with ``jax.vmap`` or by
-    stacking. Use :func:`load_airframe` or :func:`airframe_from_dict` to build one with
-    validation; the constructor itself does not validate.
+    stacking. The constructor (and :meth:`with_options`) validates every field with the rules of
+    :data:`morphquad.config.validators.AIRFRAME_FIELDS` (masses and coefficients > 0, body inertia
+    symmetric positive definite, part inertias PSD with the triangle inequality, speed and arm
+    limits ordered, rotors not all spinning the same way); tracers are skipped and a stacked
+    (batched) airframe is checked element by element. :func:`load_airframe` and
+    :func:`airframe_from_dict` also check every reachable shape (allocation not singular).
 
     Attributes:
         hinge_b: hinge positions (m), shape (4, 3); z is the per-arm height offset.
@@ -81,12 +93,26 @@ class Airframe(eqx.Module):
     arm_min: Array
     arm_max: Array
     name: str = eqx.field(static=True, default="custom")
-    inertia_model: Literal["full", "diagonal"] = eqx.field(static=True, default="full")
-    arm_rotation: Literal["heading", "paper"] = eqx.field(static=True, default="heading")
-    motor_offset: Literal["l", "paper"] = eqx.field(static=True, default="l")
+    inertia_model: InertiaModel = eqx.field(static=True, default="full")
+    arm_rotation: ArmRotation = eqx.field(static=True, default="heading")
+    motor_offset: MotorOffset = eqx.field(static=True, default="l")
+
+    def __check_init__(self) -> None:
+        fields = {
+            name: value
+            for name in AIRFRAME_FIELDS
+            if isinstance(value := getattr(self, name, None), np.ndarray | jax.Array | float | int)
+        }
+        if is_tracer(fields):
+            return  # built inside jit/vmap: nothing concrete to check
+        check_airframe(fields)
+        _check_options(
+            {k: getattr(self, k) for k in ("inertia_model", "arm_rotation", "motor_offset")}
+        )
 
     def with_options(self, **options: Any) -> Airframe:
-        """Return a copy with other model options or parameters (``dataclasses.replace``)."""
+        """Return a copy with other model options or parameters (``dataclasses.replace``),
+        validated like the constructor."""
         valid = {f.name for f in dataclasses.fields(self)}
         for key in options:
             if key not in valid:
@@ -106,11 +132,6 @@ class Airframe(eqx.Module):
 
 
 def _check_options(options: dict[str, Any]) -> None:
-    allowed = {
-        "inertia_model": ("full", "diagonal"),
-        "arm_rotation": ("heading", "paper"),
-        "motor_offset": ("l", "paper"),
-    }
-    for key, values in allowed.items():
-        if key in options and options[key] not in values:
-            raise ConfigError(key, options[key], f"one of {values}")
+    for key, literal in _OPTIONS.items():
+        if key in options:
+            check_choice(options[key], key, literal)

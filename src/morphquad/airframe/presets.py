@@ -17,6 +17,15 @@ import jax.numpy as jnp
 import numpy as np
 from jax import Array
 
+from ..config.validators import (
+    AIRFRAME_FIELDS,
+    BODY_INERTIA,
+    NONNEG,
+    POSITIVE,
+    PRINCIPAL_INERTIA,
+    SPIN,
+    check,
+)
 from ..errors import ConfigError, unknown_key_error
 from .geometry import mass_properties, rotor_positions
 from .model import HINGE_SIGNS, Airframe, _check_options
@@ -150,32 +159,6 @@ def _as_array(value: Any, kind: str, field: str, source: str | None) -> np.ndarr
     return arr
 
 
-def _check_inertia(j: np.ndarray, field: str, source: str | None, strict: bool) -> None:
-    if not np.allclose(j, j.T, rtol=1e-9, atol=1e-15):
-        raise ConfigError(field, j.tolist(), "a symmetric inertia matrix", None, source)
-    ev = np.linalg.eigvalsh(j)
-    scale = max(abs(ev).max(), 1e-30)
-    if (strict and ev.min() <= 0) or ev.min() < -1e-9 * scale:
-        raise ConfigError(
-            field,
-            j.tolist(),
-            "a positive-definite inertia (kg m^2)"
-            if strict
-            else "a positive semi-definite inertia",
-            "check signs and units of the moments",
-            source,
-        )
-    a, b, c = ev
-    if a + b < c * (1 - 1e-9) or a + c < b * (1 - 1e-9) or b + c < a * (1 - 1e-9):
-        raise ConfigError(
-            field,
-            ev.tolist(),
-            "principal moments satisfying the triangle inequality (each <= sum of the others)",
-            "no physical mass distribution has these moments",
-            source,
-        )
-
-
 def airframe_from_dict(data: dict[str, Any], source: str | None = None) -> Airframe:
     """Build and validate an airframe from the TOML layout of ``presets/default.toml``.
 
@@ -231,10 +214,8 @@ def airframe_from_dict(data: dict[str, Any], source: str | None = None) -> Airfr
         return _as_array(cfg[section][key], _SCHEMA[section][key], f"{section}.{key}", source)
 
     def positive(section: str, key: str, arr: np.ndarray, allow_zero: bool = False) -> None:
-        bad = arr < 0 if allow_zero else arr <= 0
-        if np.any(bad):
-            sign = "non-negative" if allow_zero else "positive"
-            raise ConfigError(f"{section}.{key}", arr.tolist(), f"{sign} values", None, source)
+        # the validators of morphquad.config (the Airframe constructor and Monte-Carlo draws)
+        check(arr, f"{section}.{key}", NONNEG if allow_zero else POSITIVE, source)
 
     if "hinges" in arms:
         hinge = get("arms", "hinges")
@@ -263,8 +244,7 @@ def airframe_from_dict(data: dict[str, Any], source: str | None = None) -> Airfr
         positive(section, key, arr, zero_ok)
         values[f"{section}.{key}"] = arr
     spin = get("rotors", "spin")
-    if not np.all(np.abs(spin) == 1):
-        raise ConfigError("rotors.spin", spin.tolist(), "+1 or -1 for each rotor", None, source)
+    check(spin, "rotors.spin", SPIN, source)
     if values["rotors.speed_min"] >= values["rotors.speed_max"]:
         raise ConfigError(
             "rotors.speed_min",
@@ -291,13 +271,11 @@ def airframe_from_dict(data: dict[str, Any], source: str | None = None) -> Airfr
             source,
         )
     body_j = get("body", "inertia")
-    _check_inertia(body_j, "body.inertia", source, strict=True)
+    check(body_j, "body.inertia", BODY_INERTIA, source)
     arm_j = get("arms", "inertia")
     motor_j = get("motors", "inertia")
-    for name, part_j in (("arms.inertia", arm_j), ("motors.inertia", motor_j)):
-        rows = part_j if part_j.ndim == 2 else np.broadcast_to(part_j, (4, 3))
-        for row in rows:
-            _check_inertia(np.diag(row), name, source, strict=False)
+    check(arm_j, "arms.inertia", PRINCIPAL_INERTIA, source)
+    check(motor_j, "motors.inertia", PRINCIPAL_INERTIA, source)
     model = cfg["model"]
     options = {
         "inertia_model": model["inertia"],
@@ -314,32 +292,40 @@ def airframe_from_dict(data: dict[str, Any], source: str | None = None) -> Airfr
     def to_jax(x: Any) -> Array:
         return jnp.asarray(np.asarray(x, dtype=float), dtype=f64)
 
-    af = Airframe(
-        hinge_b=to_jax(hinge),
-        motor_distance=to_jax(values["arms.motor_distance"]),
-        arm_cog_distance=to_jax(values["arms.cog_distance"]),
-        body_mass=to_jax(values["body.mass"]),
-        body_cog_b=to_jax(get("body", "cog")),
-        body_inertia=to_jax(body_j),
-        arm_mass=to_jax(values["arms.mass"]),
-        arm_inertia=to_jax(np.broadcast_to(arm_j, (4, 3))),
-        motor_mass=to_jax(values["motors.mass"]),
-        motor_inertia=to_jax(np.broadcast_to(motor_j, (4, 3))),
-        thrust_coefficient=to_jax(values["rotors.thrust_coefficient"]),
-        torque_coefficient=to_jax(values["rotors.torque_coefficient"]),
-        thrust_efficiency=to_jax(values["rotors.efficiency"]),
-        yaw_sign=to_jax(spin),
-        rotor_speed_min=to_jax(values["rotors.speed_min"]),
-        rotor_speed_max=to_jax(values["rotors.speed_max"]),
-        rotor_time_constant=to_jax(values["rotors.time_constant"]),
-        servo_rate_max=to_jax(np.deg2rad(values["servos.rate_max_deg"])),
-        servo_time_constant=to_jax(values["servos.time_constant"]),
-        arm_min=to_jax(np.deg2rad(arm_min)),
-        arm_max=to_jax(np.deg2rad(arm_max)),
-        name=str(data.get("name", "custom")),
-        **options,
+    names = {k: toml for k, (toml, _, _) in AIRFRAME_FIELDS.items()}
+    names.update(
+        servo_rate_max="servos.rate_max_deg", arm_min="arms.min_deg", arm_max="arms.max_deg"
     )
-    _check_reachable_shapes(af, source)
+    try:
+        af = Airframe(
+            hinge_b=to_jax(hinge),
+            motor_distance=to_jax(values["arms.motor_distance"]),
+            arm_cog_distance=to_jax(values["arms.cog_distance"]),
+            body_mass=to_jax(values["body.mass"]),
+            body_cog_b=to_jax(get("body", "cog")),
+            body_inertia=to_jax(body_j),
+            arm_mass=to_jax(values["arms.mass"]),
+            arm_inertia=to_jax(np.broadcast_to(arm_j, (4, 3))),
+            motor_mass=to_jax(values["motors.mass"]),
+            motor_inertia=to_jax(np.broadcast_to(motor_j, (4, 3))),
+            thrust_coefficient=to_jax(values["rotors.thrust_coefficient"]),
+            torque_coefficient=to_jax(values["rotors.torque_coefficient"]),
+            thrust_efficiency=to_jax(values["rotors.efficiency"]),
+            yaw_sign=to_jax(spin),
+            rotor_speed_min=to_jax(values["rotors.speed_min"]),
+            rotor_speed_max=to_jax(values["rotors.speed_max"]),
+            rotor_time_constant=to_jax(values["rotors.time_constant"]),
+            servo_rate_max=to_jax(np.deg2rad(values["servos.rate_max_deg"])),
+            servo_time_constant=to_jax(values["servos.time_constant"]),
+            arm_min=to_jax(np.deg2rad(arm_min)),
+            arm_max=to_jax(np.deg2rad(arm_max)),
+            name=str(data.get("name", "custom")),
+            **options,
+        )
+    except ConfigError as err:  # the constructor's cross-field rules, named by the TOML key
+        name = names.get(err.field.removeprefix("Airframe."), err.field)
+        raise ConfigError(name, err.value, err.expected, err.fix, source) from err
+    check_reachable_shapes(af, source)
     return af
 
 
@@ -349,28 +335,47 @@ def _grid_geometry(af: Airframe, mesh: Array) -> tuple[Array, Array]:
     return rotor_positions(af, mesh), mass_properties(af, mesh).inertia
 
 
-def _check_reachable_shapes(af: Airframe, source: str | None) -> None:
-    """Check every reachable shape (grid over the arm range) is non-singular and has a PD inertia.
+def check_reachable_shapes(af: Airframe, source: str | None = None) -> None:
+    """Check every reachable shape (7^4 grid over the arm range): allocation matrix non-singular
+    (in yaw too) and total inertia positive definite.
 
-    The allocation matrix is singular iff the two same-spin diagonals are parallel:
-    ``det M = -2 c_t^3 c_m (r1 - r3) x (r2 - r4)`` (NOTES.md section 4).
+    With alternating spins (``s1 = s3 = -s2 = -s4``) the allocation matrix is singular iff the two
+    same-spin diagonals are parallel: ``det M = -2 c_t^3 c_m (r1 - r3) x (r2 - r4)`` (NOTES.md
+    section 4), a fault of the hinges or arm limits. With any other spin pattern the determinant
+    is evaluated directly; where it vanishes the yaw row is a combination of the thrust and
+    roll/pitch rows (e.g. spins (1, 1, -1, -1) in the X shape), a fault of ``rotors.spin``.
     """
     grid = np.linspace(float(af.arm_min), float(af.arm_max), 7)
     mesh = np.stack(np.meshgrid(grid, grid, grid, grid, indexing="ij"), -1).reshape(-1, 4)
     r, j = (np.asarray(x) for x in _grid_geometry(af, jnp.asarray(mesh)))
-    d13 = r[:, 0, :2] - r[:, 2, :2]
-    d24 = r[:, 1, :2] - r[:, 3, :2]
-    cross = np.abs(d13[:, 0] * d24[:, 1] - d13[:, 1] * d24[:, 0])
+    spin = np.asarray(af.yaw_sign, np.float64)
     span = float(af.span)
-    worst = int(np.argmin(cross))
-    if cross[worst] < 1e-3 * (2 * span) ** 2:
+    alternating = bool(spin[0] == spin[2] == -spin[1] == -spin[3])
+    # det of [1; -y; x; s] (per unit c_t, c_m): the normalised determinant of every shape
+    m = np.stack(
+        [np.ones_like(r[..., 0]), -r[..., 1], r[..., 0], np.broadcast_to(spin, r.shape[:-1])], -2
+    )
+    det = np.abs(np.linalg.det(m)) / 2.0
+    worst = int(np.argmin(det))
+    if det[worst] < 1e-3 * (2 * span) ** 2:
+        at = np.rad2deg(mesh[worst]).round(1).tolist()
+        if alternating:
+            raise ConfigError(
+                "arms.hinge_offset",
+                np.asarray(af.hinge_b)[:, :2].tolist(),
+                "hinges that keep the allocation matrix non-singular over the arm range "
+                f"(at arm angles {at} deg the rotor diagonals "
+                "(r1 - r3) and (r2 - r4) are parallel)",
+                "move the hinges off the body centre (hinge_offset > 0) or narrow the arm limits",
+                source,
+            )
         raise ConfigError(
-            "arms.hinge_offset",
-            np.asarray(af.hinge_b)[:, :2].tolist(),
-            "hinges that keep the allocation matrix non-singular over the arm range "
-            f"(at arm angles {np.rad2deg(mesh[worst]).round(1).tolist()} deg the rotor diagonals "
-            "(r1 - r3) and (r2 - r4) are parallel)",
-            "move the hinges off the body centre (hinge_offset > 0) or narrow the arm limits",
+            "rotors.spin",
+            spin.tolist(),
+            "a spin pattern that keeps the allocation matrix non-singular in yaw over the arm "
+            f"range (at arm angles {at} deg the yaw torques are a combination of the thrust and "
+            "roll/pitch rows)",
+            "spin = [1, -1, 1, -1] (diagonal rotors spin alike)",
             source,
         )
     ev = np.linalg.eigvalsh(j)

@@ -26,7 +26,7 @@ from ..errors import ConfigError, unknown_key_error
 from ..morphing import AbstractMorphSchedule, schedule_from_config
 from ..plant import PlantOptions
 from ..references import AbstractReference, Circle, Setpoints, Waypoints
-from ..sim import (
+from ..config.scenario import (
     ControllerConfig,
     DivergenceLimits,
     InitialConditions,
@@ -50,6 +50,7 @@ from .schema import (
     _deg3,
     _enum,
     _integer,
+    _named,
     _number,
     _numbers,
     _require,
@@ -109,7 +110,9 @@ def _initial(cfg: Any, source: str | None) -> InitialConditions:
         kw["euler"] = _deg3(c["euler_deg"], f"{sec}.euler_deg", source)
     if "omega_deg_s" in c:
         kw["omega_b"] = _deg3(c["omega_deg_s"], f"{sec}.omega_deg_s", source)
-    return InitialConditions(**kw)
+    keys = {"pos_w": "pos_m", "vel_w": "vel_m_s", "euler": "euler_deg", "omega_b": "omega_deg_s"}
+    with _named(sec, source, keys):
+        return InitialConditions(**kw)
 
 
 def _reference(cfg: Any, source: str | None) -> AbstractReference:
@@ -196,33 +199,28 @@ def _noise(cfg: Any, source: str | None) -> SensorNoise:
     def get(key: str, unit: str) -> float:
         return _number(c.get(key, 0.0), f"{sec}.{key}", source, nonneg=True, unit=unit)
 
-    return SensorNoise(
-        position=get("position_m", "m"),
-        velocity=get("velocity_m_s", "m/s"),
-        angle=math.radians(get("angle_deg", "deg")),
-        rate=math.radians(get("rate_deg_s", "deg/s")),
-    )
+    keys = {"position": "position_m", "velocity": "velocity_m_s"}
+    keys.update(angle="angle_deg", rate="rate_deg_s")
+    with _named(sec, source, keys):
+        return SensorNoise(
+            position=get("position_m", "m"),
+            velocity=get("velocity_m_s", "m/s"),
+            angle=math.radians(get("angle_deg", "deg")),
+            rate=math.radians(get("rate_deg_s", "deg/s")),
+        )
 
 
 def _limits(cfg: Any, source: str | None) -> DivergenceLimits:
     sec = "limits"
     c = _table(cfg, sec, _LIMITS, source)
     d = DivergenceLimits()
-    tilt = _number(c.get("tilt_deg", d.tilt_deg), f"{sec}.tilt_deg", source, positive=True)
-    if tilt > 180:
-        raise ConfigError(f"{sec}.tilt_deg", tilt, "a tilt in (0, 180] deg", None, source)
-    return DivergenceLimits(
-        position=_number(
-            c.get("position_m", d.position), f"{sec}.position_m", source, positive=True, unit="m"
-        ),
-        speed=_number(
-            c.get("speed_m_s", d.speed), f"{sec}.speed_m_s", source, positive=True, unit="m/s"
-        ),
-        rate=_number(
-            c.get("rate_rad_s", d.rate), f"{sec}.rate_rad_s", source, positive=True, unit="rad/s"
-        ),
-        tilt_deg=tilt,
-    )
+    keys = {"position": "position_m", "speed": "speed_m_s", "rate": "rate_rad_s"}
+    kw = {
+        attr: _number(c.get(key, getattr(d, attr)), f"{sec}.{key}", source)
+        for attr, key in (*keys.items(), ("tilt_deg", "tilt_deg"))
+    }
+    with _named(sec, source, keys):
+        return DivergenceLimits(**kw)
 
 
 def _plant(cfg: Any, source: str | None) -> PlantOptions:
@@ -242,19 +240,14 @@ def _plant(cfg: Any, source: str | None) -> PlantOptions:
 
 def _observer(cfg: Any, sec: str, default: ObserverConfig, source: str | None) -> ObserverConfig:
     c = _table(cfg, sec, _OBSERVER, source)
-    kw: dict[str, Any] = {}
-    for key, choices in _OBSERVER_ENUMS.items():
-        if key in c:
-            kw[key] = _enum(c[key], f"{sec}.{key}", choices, source)
-    if "extended_states" in c:
-        kw["extended_states"] = _integer(c["extended_states"], f"{sec}.extended_states", source, 1)
+    # TOML keys are the attribute names; the constructor validates (choices, ranges)
+    kw: dict[str, Any] = {key: c[key] for key in (*_OBSERVER_ENUMS, "extended_states") if key in c}
     if "bandwidth" in c:
-        kw["bandwidth"] = _number(
-            c["bandwidth"], f"{sec}.bandwidth", source, positive=True, unit="rad/s"
-        )
+        kw["bandwidth"] = _number(c["bandwidth"], f"{sec}.bandwidth", source, unit="rad/s")
     if "allow_unstable" in c:
         kw["allow_unstable"] = _boolean(c["allow_unstable"], f"{sec}.allow_unstable", source)
-    return ObserverConfig(**{**_asdict(default), **kw})
+    with _named(sec, source):
+        return ObserverConfig(**{**_asdict(default), **kw})
 
 
 def _asdict(obs: ObserverConfig) -> dict[str, Any]:
@@ -268,16 +261,10 @@ def _controller(cfg: Any, source: str | None) -> ControllerConfig:
     c = _table(cfg, sec, _CONTROLLER, source)
     d = ControllerConfig()
     kw: dict[str, Any] = {}
-    for key, choices in _CONTROLLER_ENUMS.items():
-        if key in c:
-            kw[key] = _enum(c[key], f"{sec}.{key}", choices, source)
+    kw.update({key: c[key] for key in _CONTROLLER_ENUMS if key in c})  # checked by the class
     for key in _CONTROLLER_NUMBERS:
         if key in c:
-            kw[key] = _number(c[key], f"{sec}.{key}", source, positive=True)
-    if "max_tilt_deg" in kw and not kw["max_tilt_deg"] < 90:
-        raise ConfigError(
-            f"{sec}.max_tilt_deg", kw["max_tilt_deg"], "a tilt limit in (0, 90) deg", None, source
-        )
+            kw[key] = _number(c[key], f"{sec}.{key}", source)
     if "observer" in c:
         kw["observer"] = _observer(c["observer"], f"{sec}.observer", d.observer, source)  # type: ignore[arg-type]
     if "position_observer" in c:
@@ -298,7 +285,8 @@ def _controller(cfg: Any, source: str | None) -> ControllerConfig:
             _observer(m, f"{sec}.monitors[{i}]", ObserverConfig(), source)
             for i, m in enumerate(mons)
         )
-    return ControllerConfig(**kw)
+    with _named(sec, source):
+        return ControllerConfig(**kw)
 
 
 # --------------------------------------------------------------------------------------------

@@ -7,10 +7,24 @@ use them.
 
 from __future__ import annotations
 
+import contextlib
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from typing import Any
 
+from ..config.scenario import (
+    AllocationKind,
+    AllocationRows,
+    AttitudeKind,
+    BMode,
+    Discretization,
+    GainsKind,
+    LoopKind,
+    ObserverKind,
+    RateSource,
+)
+from ..config.scenario import Mapping as Mapping_
+from ..config.validators import choices
 from ..errors import ConfigError, unknown_key_error
 
 __all__: list[str] = []
@@ -56,19 +70,20 @@ _OBSERVER = (
     "gains",
     "allow_unstable",
 )
+# choice lists: the Literal types of the configuration dataclasses (one source of truth)
 _OBSERVER_ENUMS = {
-    "kind": ("gpi", "eso", "nleso"),
-    "discretization": ("zoh", "euler"),
-    "gains": ("binomial", "paper"),
+    "kind": choices(ObserverKind),
+    "discretization": choices(Discretization),
+    "gains": choices(GainsKind),
 }
 _CONTROLLER_ENUMS = {
-    "attitude": ("adrc", "pd"),
-    "position": ("pd", "adrc"),
-    "b_mode": ("inertia", "paper", "nominal"),
-    "rate_source": ("measured", "observer"),
-    "mapping": ("exact", "small_angle"),
-    "allocation": ("prioritized", "unbounded"),
-    "allocation_rows": ("signed", "paper"),
+    "attitude": choices(AttitudeKind),
+    "position": choices(LoopKind),
+    "b_mode": choices(BMode),
+    "rate_source": choices(RateSource),
+    "mapping": choices(Mapping_),
+    "allocation": choices(AllocationKind),
+    "allocation_rows": choices(AllocationRows),
 }
 _CONTROLLER_NUMBERS = ("kp", "kd", "position_kp", "position_kd", "max_tilt_deg")
 _CONTROLLER = (
@@ -85,6 +100,26 @@ _CONTROLLER = (
 
 def _dotted(section: str, key: str) -> str:
     return f"{section}.{key}" if section else key
+
+
+@contextlib.contextmanager
+def _named(
+    section: str, source: str | None, keys: Mapping[str, str] | None = None
+) -> Iterator[None]:
+    """Re-raise a constructor's ConfigError (``Class.attr``) as the file's dotted key + source.
+
+    ``keys`` maps an attribute to its TOML key (e.g. ``pos_w -> pos_m``).
+    """
+    try:
+        yield
+    except ConfigError as err:
+        if err.source is not None:
+            raise
+        head, _, attr = err.field.partition(".")
+        if not (attr and head[:1].isupper()):
+            attr = err.field
+        key = (keys or {}).get(attr, attr)
+        raise ConfigError(_dotted(section, key), err.value, err.expected, err.fix, source) from err
 
 
 def _table(value: Any, section: str, valid: Sequence[str], source: str | None) -> Mapping[str, Any]:
