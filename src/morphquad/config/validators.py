@@ -58,6 +58,8 @@ def is_tracer(x: Any) -> bool:
 
 
 def _shown(value: Any) -> Any:
+    if isinstance(value, np.generic):
+        return value.item()
     if isinstance(value, np.ndarray | jax.Array):
         arr = np.asarray(value)
         return arr.item() if arr.ndim == 0 else arr.tolist()

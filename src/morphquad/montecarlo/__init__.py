@@ -76,17 +76,29 @@ from .study import Executor as Executor
 from .study import main as main
 from .study import run_study
 from .study import write_report as write_report
-from .vary import parse_vary, run_seed, scenario_for_run
+from .vary import (
+    VarySpec,
+    list_vary_paths,
+    parse_vary,
+    resolve_vary,
+    run_seed,
+    scenario_for_run,
+    vary_registry,
+)
 
 __all__ = [
     "METRICS",
     "BatchResult",
+    "VarySpec",
     "compute_chunk",
+    "list_vary_paths",
     "metrics_from_logs",
     "parse_vary",
+    "resolve_vary",
     "run_seed",
     "run_study",
     "scenario_for_run",
     "simulate_batch",
     "summary_statistics",
+    "vary_registry",
 ]

@@ -22,17 +22,19 @@ from ..frames import wrap_angle
 from ..scalarize import jit_with_barriers
 from ..sim import AbstractAccumulator, Scenario, SimModel, build_model, run_model
 from .vary import (
-    _OBS_LEAVES,
-    _base_value,
-    _draw_run,
+    VaryLike,
+    VarySpec,
+    _draw_runs,
     _model_where,
+    _observer_config,
     _observer_wheres,
-    _rescaled,
-    _Spec,
+    _Plan,
+    _plan,
     _vary_dict,
     parse_vary,
     run_seed,
     scenario_for_run,
+    validate_draws,
 )
 
 __all__ = [
@@ -115,18 +117,15 @@ def metrics_from_logs(logs: Mapping[str, np.ndarray], step_end: int, dt: float) 
     return {k: float(v) for k, v in _finish(acc, dt).items()}
 
 
-def _paths(specs: Sequence[_Spec]) -> tuple[str, ...]:
-    return tuple(s.text for s in specs)
-
-
-def _wheres(specs: Sequence[_Spec], model: SimModel) -> list[Callable[[SimModel], Any]]:
+def _wheres(plan: _Plan, model: SimModel) -> list[Callable[[SimModel], Any]]:
     out: list[Callable[..., Any]] = []
-    for s in specs:
-        if s.root == "controller":
-            for w in _observer_wheres(s, model):
-                out.extend(lambda m, w=w, name=name: getattr(w(m), name) for name in _OBS_LEAVES)
+    for s, p in zip(plan.specs, plan.params, strict=True):
+        if p.root == "controller":
+            for w in _observer_wheres(s, p, model):
+                n = len(jax.tree_util.tree_leaves(w(model)))
+                out.extend(lambda m, w=w, j=j: jax.tree_util.tree_leaves(w(m))[j] for j in range(n))
         else:
-            out.append(_model_where(s))
+            out.append(_model_where(p))
     return out
 
 
@@ -135,13 +134,13 @@ def _run_batched(
     base: SimModel,
     leaves: tuple[jax.Array, ...],
     keys: jax.Array,
-    texts: tuple[str, ...],
+    plan_key: tuple[Any, ...],
     summary: bool,
     scalar: bool,
 ) -> Any:
-    specs = parse_vary(list(texts))
-    wheres = _wheres(specs, base)
-    if any(s.root == "noise" for s in specs) and not base.noisy:
+    plan = _PLANS[plan_key]
+    wheres = _wheres(plan, base)
+    if any(p.root == "noise" for p in plan.params) and not base.noisy:
         base = dataclasses.replace(base, noisy=True)  # the study varies the sensor noise
     if scalar:  # runs vectorised one scalar at a time (morphquad.scalarize)
         base = dataclasses.replace(base, scalarized=True)
@@ -155,30 +154,54 @@ def _run_batched(
     return jax.vmap(one)(leaves, keys)
 
 
+_PLANS: dict[tuple[Any, ...], _Plan] = {}
+"""Resolved plans by a hashable key (specs and resolved paths), for the compiled function."""
+
+
+def _plan_key(plan: _Plan) -> tuple[Any, ...]:
+    key = (plan.specs, tuple((p.root, p.steps) for p in plan.params))
+    _PLANS.setdefault(key, plan)
+    return key
+
+
 def _chunk_inputs(
-    scenario: Scenario, base: SimModel, specs: Sequence[_Spec], seed: int, indices: np.ndarray
-) -> tuple[tuple[np.ndarray, ...], dict[str, np.ndarray], np.ndarray]:
-    """Stacked leaves (run axis first), the drawn values and the run seeds of some runs."""
-    bases = [_base_value(scenario, s) for s in specs]  # once per chunk, not per run
-    draws = [_draw_run(scenario, specs, seed, int(i), bases) for i in indices]
+    scenario: Scenario, base: SimModel, plan: _Plan, seed: int, indices: np.ndarray
+) -> tuple[tuple[np.ndarray, ...], dict[str, np.ndarray], np.ndarray, list[ConfigError | None]]:
+    """Stacked leaves (run axis first), the drawn values, the run seeds and each run's fault.
+
+    An invalid run's leaves hold the nominal values (the run is not simulated with its draw).
+    """
+    draws = _draw_runs(plan, seed, indices) if plan.specs else []
     seeds = np.array([run_seed(seed, int(i)) for i in indices], np.uint32)
-    params = {s.path: np.stack([d[k] for d in draws]) for k, s in enumerate(specs)}
+    params = {s.path: d for s, d in zip(plan.specs, draws, strict=True)}
+    errors = validate_draws(scenario, plan.specs, draws) if plan.specs else [None] * len(indices)
+    bad = np.array([e is not None for e in errors], bool)
     leaves: list[np.ndarray] = []
-    for k, s in enumerate(specs):
-        if s.root == "controller":
-            wheres = _observer_wheres(s, base)
-            cfg = getattr(scenario.controller, str(s.steps[0]))
+    for k, (s, p) in enumerate(zip(plan.specs, plan.params, strict=True)):
+        d = np.where(bad.reshape((-1,) + (1,) * (draws[k].ndim - 1)), plan.bases[k], draws[k])
+        if p.root == "controller":
+            wheres = _observer_wheres(s, p, base)
+            cfg = _observer_config(scenario, p)
             per_run = []
-            for d in draws:
-                obs_i = dataclasses.replace(cfg, bandwidth=float(d[k])).build(scenario.dt)
-                per_run.append([_rescaled(obs_i, w(base)) for w in wheres])  # type: ignore[arg-type]
+            for w_j in d:
+                w = float(w_j)
+                per_run.append(
+                    [
+                        jax.tree_util.tree_leaves(
+                            where(base).with_bandwidth(
+                                w, cfg.gains_at(w), allow_unstable=cfg.allow_unstable
+                            )
+                        )
+                        for where in wheres
+                    ]
+                )
             for j in range(len(wheres)):
-                for q in range(len(_OBS_LEAVES)):
-                    leaves.append(np.stack([r[j][q] for r in per_run]))
+                for q in range(len(per_run[0][j])):
+                    leaves.append(np.stack([np.asarray(r[j][q]) for r in per_run]))
         else:
-            dtype = np.asarray(_model_where(s)(base)).dtype
-            leaves.append(params[s.path].astype(dtype))
-    return tuple(leaves), params, seeds
+            dtype = np.asarray(_model_where(p)(base)).dtype
+            leaves.append(d.astype(dtype))
+    return tuple(leaves), params, seeds, errors
 
 
 def _chunk_layout(n_runs: int, chunk_size: int | None, summary_only: bool) -> tuple[int, int]:
@@ -220,7 +243,7 @@ def compute_chunk(
     chunk_size: int,
     *,
     seed: int = 0,
-    vary: Mapping[str, str] | Sequence[str] | None = None,
+    vary: VaryLike = None,
     summary_only: bool = True,
     layout: Layout = "auto",
 ) -> dict[str, Any]:
@@ -229,11 +252,15 @@ def compute_chunk(
     Every chunk has ``chunk_size`` lanes (the last one is padded by repeating its last run and
     truncated), so one compiled function serves the whole study.
 
+    ``vary`` may be parsed specs (:func:`parse_vary`) or the strings. A run whose draw fails a
+    validator has status ``INVALID_PARAMETERS``, ``step_end`` 0 and NaN metrics (its lane ran
+    with the nominal values).
+
     Returns:
         ``{"index", "seed", "status", "step_end", "metrics", "params", "logs"}`` (numpy
         arrays with the run axis first; ``logs`` only when ``summary_only`` is False).
     """
-    specs = parse_vary(vary)
+    plan = _plan(scenario, vary)
     start = int(chunk_index) * int(chunk_size)
     stop = min(start + int(chunk_size), int(n_runs))
     if not 0 <= start < stop:
@@ -241,13 +268,13 @@ def compute_chunk(
     idx = np.arange(start, stop)
     padded = np.concatenate([idx, np.full(int(chunk_size) - idx.size, idx[-1])])
     base = build_model(scenario)
-    leaves, params, seeds = _chunk_inputs(scenario, base, specs, seed, padded)
+    leaves, params, seeds, errors = _chunk_inputs(scenario, base, plan, seed, padded)
     keys = jax.vmap(jax.random.PRNGKey)(jnp.asarray(seeds))
     out, status, step_end = _run_batched(
         base,
         tuple(jnp.asarray(x) for x in leaves),
         keys,
-        _paths(specs),
+        _plan_key(plan),
         summary_only,
         _scalarized(scenario, int(n_runs), int(chunk_size), layout),
     )
@@ -273,6 +300,11 @@ def compute_chunk(
         ]
         res["metrics"] = {m: np.array([p[m] for p in per]) for m in METRICS}
         res["logs"] = logs
+    bad = np.array([e is not None for e in errors[:n]], bool)
+    if bad.any():
+        res["status"] = np.where(bad, ExitStatus.INVALID_PARAMETERS.code, status)
+        res["step_end"] = np.where(bad, 0, step_end)
+        res["metrics"] = {k: np.where(bad, np.nan, v) for k, v in res["metrics"].items()}
     return res
 
 
@@ -296,26 +328,32 @@ def summary_statistics(
     Returns:
         Per metric: ``mean``, ``std``, ``min``, ``p5``, ``p50``, ``p95``, ``max`` (over the
         successful runs with a finite value; NaN if none), ``n`` (how many) and ``failure_rate``:
-        the fraction of all runs that did not succeed, have a non-finite value or exceed the
-        threshold. Key ``"_all"``: ``runs``, ``failed`` and ``failure_rate`` of the statuses.
+        the fraction of the simulated runs that did not succeed, have a non-finite value or
+        exceed the threshold. Key ``"_all"``: ``runs`` (all), ``invalid`` (runs whose drawn
+        parameters failed a validator: not simulated, left out of everything else), ``failed``
+        (simulated runs that did not succeed) and ``failure_rate`` (``failed`` over the
+        simulated runs).
     """
     status = np.asarray(status)
     ok = status == ExitStatus.SUCCESS.code
-    total = max(status.size, 1)
+    invalid = status == ExitStatus.INVALID_PARAMETERS.code
+    total = max(int(np.sum(~invalid)), 1)
+    failed = ~ok & ~invalid
     out: dict[str, dict[str, float]] = {
         "_all": {
             "runs": float(status.size),
-            "failed": float(np.sum(~ok)),
-            "failure_rate": float(np.sum(~ok)) / total,
+            "invalid": float(np.sum(invalid)),
+            "failed": float(np.sum(failed)),
+            "failure_rate": float(np.sum(failed)) / total,
         }
     }
     for name, vals in metrics.items():
         v = np.asarray(vals, np.float64)
         good = ok & np.isfinite(v)
         sel = v[good]
-        fail = ~good
+        fail = ~good & ~invalid
         if thresholds and name in thresholds:
-            fail = fail | (v > thresholds[name])
+            fail = fail | ((v > thresholds[name]) & ~invalid)
         stats: dict[str, float] = {
             "n": float(sel.size),
             "failure_rate": float(np.sum(fail)) / total,
@@ -378,8 +416,15 @@ class BatchResult:
         return self.status == ExitStatus.SUCCESS.code
 
     @property
+    def invalid(self) -> np.ndarray:
+        """Mask of the runs whose drawn parameters failed a validator (not simulated)."""
+        return self.status == ExitStatus.INVALID_PARAMETERS.code
+
+    @property
     def failure_rate(self) -> float:
-        return float(np.mean(~self.ok))
+        """Fraction of the simulated (valid) runs that did not succeed."""
+        valid = ~self.invalid
+        return float(np.sum(~self.ok & valid)) / max(int(np.sum(valid)), 1)
 
     def summary(self, thresholds: Mapping[str, float] | None = None) -> dict[str, dict[str, float]]:
         """See :func:`summary_statistics`."""
@@ -418,7 +463,7 @@ class BatchResult:
 
 
 def _merge(
-    scenario: Scenario, seed: int, specs: Sequence[_Spec], chunks: Sequence[Mapping[str, Any]]
+    scenario: Scenario, seed: int, specs: Sequence[VarySpec], chunks: Sequence[Mapping[str, Any]]
 ) -> BatchResult:
     chunks = sorted(chunks, key=lambda c: int(c["index"][0]))
 
@@ -449,7 +494,7 @@ def simulate_batch(
     n_runs: int,
     *,
     seed: int = 0,
-    vary: Mapping[str, str] | Sequence[str] | None = None,
+    vary: VaryLike = None,
     summary_only: bool = False,
     chunk_size: int | None = None,
     layout: Layout = "auto",
@@ -460,8 +505,11 @@ def simulate_batch(
         scenario: the nominal scenario.
         n_runs: number of runs.
         seed: study seed; run ``i`` uses ``run_seed(seed, i)`` (:mod:`morphquad.montecarlo`).
-        vary: parameter path -> distribution (:mod:`morphquad.montecarlo`), or ``"path=dist"``
-            strings.
+        vary: parameter path -> distribution (:mod:`morphquad.montecarlo`), ``"path=dist"``
+            strings, or the :class:`~morphquad.montecarlo.vary.VarySpec` of :func:`parse_vary`
+            (parsed once; the paths are checked against :func:`list_vary_paths`). Each run's
+            draw passes the validators of a scenario file; a run that fails is reported as
+            ``INVALID_PARAMETERS`` and left out of the statistics.
         summary_only: keep only the metrics (accumulated inside the scan: memory independent of
             the duration) instead of the full time series.
         chunk_size: runs per compiled call (default 1024 with ``summary_only``, else 16); memory
@@ -481,7 +529,7 @@ def simulate_batch(
             c,
             size,
             seed=seed,
-            vary=vary,
+            vary=specs,
             summary_only=summary_only,
             layout=layout,
         )

@@ -13,6 +13,15 @@ from typing import Any
 import numpy as np
 
 from ..airframe import Airframe, airframe_from_dict, load_airframe
+from ..config.scenario import (
+    ControllerConfig,
+    DivergenceLimits,
+    InitialConditions,
+    ObserverConfig,
+    Scenario,
+    SensorNoise,
+)
+from ..config.validators import NONNEG, check_number
 from ..disturbances import (
     DEFAULT_DRAG_COEFFS,
     AbstractSignal,
@@ -26,14 +35,6 @@ from ..errors import ConfigError, unknown_key_error
 from ..morphing import AbstractMorphSchedule, schedule_from_config
 from ..plant import PlantOptions
 from ..references import AbstractReference, Circle, Setpoints, Waypoints
-from ..config.scenario import (
-    ControllerConfig,
-    DivergenceLimits,
-    InitialConditions,
-    ObserverConfig,
-    Scenario,
-    SensorNoise,
-)
 from .schema import (
     _CONTROLLER,
     _CONTROLLER_ENUMS,
@@ -196,8 +197,8 @@ def _noise(cfg: Any, source: str | None) -> SensorNoise:
     sec = "noise"
     c = _table(cfg, sec, _NOISE, source)
 
-    def get(key: str, unit: str) -> float:
-        return _number(c.get(key, 0.0), f"{sec}.{key}", source, nonneg=True, unit=unit)
+    def get(key: str, unit: str) -> float:  # the rule of SensorNoise, in the file's unit
+        return check_number(c.get(key, 0.0), f"{sec}.{key}", NONNEG, source, unit)
 
     keys = {"position": "position_m", "velocity": "velocity_m_s"}
     keys.update(angle="angle_deg", rate="rate_deg_s")
