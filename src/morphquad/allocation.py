@@ -32,6 +32,30 @@ allocation matrix is reported singular."""
 _PAPER_SIGNS = jnp.array([[1.0, -1.0, -1.0, 1.0], [1.0, 1.0, -1.0, -1.0]])
 
 
+def _check_airframe(airframe: object, fn: str) -> None:
+    """A ``TypeError`` that says what to pass when ``airframe`` is not an :class:`Airframe`."""
+    if not isinstance(airframe, Airframe):
+        hint = (
+            f"morphquad.load_airframe({airframe!r})"
+            if isinstance(airframe, str)
+            else "morphquad.load_airframe(name_or_path)"
+        )
+        raise TypeError(
+            f"{fn}: airframe must be a morphquad.Airframe, got {type(airframe).__name__} "
+            f"{airframe!r}; pass {hint}"
+        )
+
+
+def _check_last_axis(x: Array, n: int, name: str, fn: str, what: str) -> None:
+    if x.ndim == 0 or x.shape[-1] != n:
+        raise ConfigError(
+            f"{fn}: {name}",
+            tuple(x.shape),
+            f"shape (..., {n}): {what}",
+            f"pass {n} values per case",
+        )
+
+
 def effectiveness_matrix(
     airframe: Airframe,
     arm_angles: ArrayLike,
@@ -50,9 +74,11 @@ def effectiveness_matrix(
     Returns:
         ``M``, shape (..., 4, 4): rows thrust (N), tau_x, tau_y, tau_z (N m) per (rad/s)^2.
     """
+    _check_airframe(airframe, "effectiveness_matrix")
     if rows not in ("signed", "paper"):
         raise ConfigError("rows", rows, "'signed' or 'paper'")
     theta = jnp.asarray(arm_angles, dtype=airframe.body_mass.dtype)
+    _check_last_axis(theta, 4, "arm_angles", "effectiveness_matrix", "one angle (rad) per arm")
     if cog is None:
         cog = mass_properties(airframe, theta).cog
     r = rotor_positions(airframe, theta) - jnp.asarray(cog)[..., None, :]
@@ -144,6 +170,8 @@ class AllocationResult(eqx.Module):
         singular: the matrix is singular or ill-conditioned (rotor speeds are then hover-like
             equal speeds for the requested thrust, not an inverse), shape (...) bool.
         det_ratio: :func:`normalized_determinant`, shape (...).
+        invalid_request: the requested wrench (or the matrix) holds NaN or infinite values;
+            the rotor speeds are then NaN, shape (...) bool.
     """
 
     rotor_speed: Array
@@ -155,6 +183,7 @@ class AllocationResult(eqx.Module):
     thrust_limited: Array
     singular: Array
     det_ratio: Array
+    invalid_request: Array
 
 
 def _feasible_interval(a: Array, c: Array, lo: Array, hi: Array) -> tuple[Array, Array]:
@@ -254,6 +283,7 @@ def _allocate_one(airframe: Airframe, m: Array, wrench: Array, strategy: str) ->
         thrust_limited=thrust_lim | singular,
         singular=singular,
         det_ratio=det_ratio,
+        invalid_request=~(jnp.all(jnp.isfinite(wrench)) & jnp.all(jnp.isfinite(m))),
     )
 
 
@@ -289,14 +319,27 @@ def allocate(
     Returns:
         :class:`AllocationResult`.
     """
+    _check_airframe(airframe, "allocate")
     if strategy not in ("prioritized", "unbounded"):
         raise ConfigError("strategy", strategy, "'prioritized' or 'unbounded'")
     theta = jnp.asarray(arm_angles, dtype=airframe.body_mass.dtype)
     w = jnp.asarray(wrench, dtype=theta.dtype)
-    if w.shape[-1:] != (4,):
-        raise ConfigError("wrench", w.shape, "shape (..., 4): [thrust, tau_x, tau_y, tau_z]")
+    _check_last_axis(theta, 4, "arm_angles", "allocate", "one angle (rad) per arm")
+    _check_last_axis(w, 4, "wrench", "allocate", "[thrust (N), tau_x, tau_y, tau_z (N m)]")
     m = effectiveness_matrix(airframe, theta, rows=rows) if matrix is None else jnp.asarray(matrix)
-    batch = jnp.broadcast_shapes(m.shape[:-2], w.shape[:-1])
+    if m.shape[-2:] != (4, 4):
+        raise ConfigError("allocate: matrix", tuple(m.shape), "shape (..., 4, 4)")
+    try:
+        batch = jnp.broadcast_shapes(m.shape[:-2], w.shape[:-1])
+    except ValueError:
+        src = "arm_angles" if matrix is None else "matrix"
+        raise ConfigError(
+            "allocate: wrench",
+            tuple(w.shape),
+            f"a batch shape that broadcasts with {src} {tuple(jnp.shape(matrix if matrix is not None else theta))} "
+            f"(batch {m.shape[:-2]} vs {w.shape[:-1]})",
+            "give one wrench per arm-angle set, or a single wrench or a single set of angles",
+        ) from None
     m_b = jnp.broadcast_to(m, batch + (4, 4)).reshape(-1, 4, 4)
     w_b = jnp.broadcast_to(w, batch + (4,)).reshape(-1, 4)
     out = jax.vmap(lambda mm, ww: _allocate_one(airframe, mm, ww, strategy))(m_b, w_b)
@@ -314,6 +357,7 @@ def allocate(
 
 def hover_speeds(airframe: Airframe, arm_angles: ArrayLike, gravity: float = 9.81) -> Array:
     """Rotor speeds (rad/s) that hover the vehicle (thrust = m g, zero torque), shape (..., 4)."""
+    _check_airframe(airframe, "hover_speeds")
     theta = jnp.asarray(arm_angles, dtype=airframe.body_mass.dtype)
     f = airframe.total_mass * gravity
     zeros = jnp.zeros(theta.shape[:-1])

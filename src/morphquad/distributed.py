@@ -16,6 +16,7 @@ Usage::
 
 from __future__ import annotations
 
+import re
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -25,7 +26,61 @@ from .montecarlo.batch import BatchResult
 from .montecarlo.study import run_study
 from .sim import Scenario
 
-__all__ = ["dask_executor", "local_cluster", "run_study_distributed"]
+__all__ = ["connect", "dask_executor", "local_cluster", "run_study_distributed"]
+
+CONNECT_TIMEOUT_S = 5.0
+"""Seconds to wait for a scheduler before giving up (an unreachable address fails fast)."""
+
+_ADDRESS = re.compile(r"(tcp|tls|ucx|ws|wss|inproc)://(\[[0-9a-fA-F:]+\]|[^\s:/\[\]]+):(\d{1,5})/?")
+_FIX = (
+    "start a scheduler with `dask scheduler` (it prints its address, e.g. tcp://10.0.0.5:8786) "
+    "and workers with `dask worker ADDRESS`, or use --workers N for a local cluster"
+)
+
+
+def check_scheduler_address(address: str) -> str:
+    """Return ``address`` if it is ``PROTOCOL://HOST:PORT`` (e.g. ``tcp://10.0.0.5:8786``).
+
+    Raises:
+        ConfigError: a malformed address (no protocol, no port, a port out of range).
+    """
+    m = _ADDRESS.fullmatch(address.strip()) if isinstance(address, str) else None
+    if m is None or not 0 < int(m.group(3)) < 65536:
+        raise ConfigError(
+            "scheduler",
+            address,
+            "a Dask scheduler address PROTOCOL://HOST:PORT, e.g. tcp://10.0.0.5:8786",
+            _FIX,
+        )
+    return address.strip()
+
+
+def connect(address: str, timeout: float = CONNECT_TIMEOUT_S) -> Any:
+    """A ``distributed.Client`` of the scheduler at ``address``, within ``timeout`` seconds.
+
+    Raises:
+        ConfigError: a malformed address, or no scheduler answered there in time.
+    """
+    from distributed import Client
+
+    address = check_scheduler_address(address)
+    try:
+        return Client(address, timeout=timeout)
+    except (OSError, TimeoutError) as err:
+        raise ConfigError(
+            "scheduler",
+            address,
+            f"a running Dask scheduler (none answered within {timeout:g} s: {err})",
+            _FIX,
+        ) from None
+    except Exception as err:  # noqa: BLE001 (something answered, but not a Dask scheduler)
+        raise ConfigError(
+            "scheduler",
+            address,
+            "a running Dask scheduler (something answered there, but not as a Dask scheduler: "
+            f"{type(err).__name__})",
+            _FIX,
+        ) from None
 
 
 def local_cluster(workers: int) -> Any:
@@ -92,11 +147,14 @@ def run_study_distributed(
     scenario_source: str | None = None,
     figures: bool = True,
     layout: str = "auto",
+    overwrite: bool = False,
 ) -> BatchResult:
     """:func:`morphquad.montecarlo.run_study` with its chunks run on Dask.
 
     Give exactly one of ``client`` (an existing ``distributed.Client``), ``scheduler`` (its
-    address) or ``workers`` (start a local cluster of that many processes, closed afterwards).
+    address, ``PROTOCOL://HOST:PORT``; an unreachable one fails within
+    :data:`CONNECT_TIMEOUT_S`) or ``workers`` (start a local cluster of that many processes,
+    closed afterwards).
     """
     given = [x is not None for x in (client, scheduler, workers)]
     if sum(given) != 1:
@@ -105,6 +163,8 @@ def run_study_distributed(
             {"workers": workers, "scheduler": scheduler, "client": client},
             "exactly one of workers, scheduler or client",
         )
+    if scheduler is not None:
+        check_scheduler_address(scheduler)  # before anything starts
     from distributed import Client
 
     cluster = None
@@ -114,7 +174,7 @@ def run_study_distributed(
             cluster = local_cluster(workers)
             client = Client(cluster)
         else:
-            client = Client(scheduler)
+            client = connect(str(scheduler))
     try:
         return run_study(
             scenario,
@@ -129,6 +189,7 @@ def run_study_distributed(
             executor=dask_executor(client),
             figures=figures,
             layout=layout,  # type: ignore[arg-type]
+            overwrite=overwrite,
         )
     finally:
         if own:

@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import os
+import tempfile
 from pathlib import Path
 from typing import Any
 
@@ -74,6 +76,9 @@ class SimResult:
         status: how the run ended.
         scenario: scenario name.
         meta: free metadata (controller, observer, monitors, seed ...).
+        status_detail: for a run that did not succeed, what ended it in words: the divergence
+            limit that tripped with the value, the limit and the time, or the quantities that
+            became NaN (empty for a successful run).
     """
 
     t: np.ndarray
@@ -81,6 +86,7 @@ class SimResult:
     status: ExitStatus
     scenario: str = "custom"
     meta: dict[str, Any] = dataclasses.field(default_factory=dict)
+    status_detail: str = ""
 
     @classmethod
     def from_logs(
@@ -103,8 +109,14 @@ class SimResult:
             "dt": scenario.dt,
             "duration": scenario.duration,
         }
+        st = ExitStatus.from_code(status)
         return cls(
-            t=t, data=data, status=ExitStatus.from_code(status), scenario=scenario.name, meta=meta
+            t=t,
+            data=data,
+            status=st,
+            scenario=scenario.name,
+            meta=meta,
+            status_detail=_status_detail(st, logs, n, scenario),
         )
 
     def __getitem__(self, name: str) -> np.ndarray:
@@ -147,6 +159,7 @@ class SimResult:
             "scenario": self.scenario,
             "status": self.status.name,
             "status_message": self.status.value,
+            "status_detail": self.status_detail,
             "meta": json.dumps(self.meta),
             "conventions": "NED world, FRD body, SI units; see docs/conventions.md",
         }
@@ -202,4 +215,89 @@ def load_result(path: str | Path) -> SimResult:
         status = ExitStatus[ds.attrs["status"]]
         meta = json.loads(ds.attrs.get("meta", "{}"))
         scenario = ds.attrs.get("scenario", "custom")
-    return SimResult(t=t, data=data, status=status, scenario=scenario, meta=meta)
+        detail = str(ds.attrs.get("status_detail", ""))
+    return SimResult(
+        t=t, data=data, status=status, scenario=scenario, meta=meta, status_detail=detail
+    )
+
+
+def _status_detail(status: ExitStatus, logs: dict[str, Any], step_end: int, scenario: Any) -> str:
+    """What ended a run that did not succeed, from the untruncated logs.
+
+    The step that trips a limit is sample ``step_end - 1``; the frozen state after it is logged
+    at sample ``step_end`` (the state is held from then on), so that sample shows the values
+    that tripped.
+    """
+    if status is ExitStatus.SUCCESS:
+        return ""
+    t = step_end * scenario.dt
+    if "pos_w" not in logs or step_end >= len(np.asarray(logs["pos_w"])):
+        return f"at t = {t:.3f} s (the last sample: the state after it is not logged)"
+    at = {k: np.asarray(logs[k])[step_end] for k in ("pos_w", "vel_w", "omega_b", "euler")}
+    if status is ExitStatus.NAN:
+        bad = [k for k, v in at.items() if not np.all(np.isfinite(v))]
+        return f"{', '.join(bad) or 'a state'} not finite at t = {t:.3f} s"
+    if status is not ExitStatus.DIVERGED:
+        return f"at t = {t:.3f} s"
+    lim = scenario.limits
+    roll, pitch = float(at["euler"][0]), float(at["euler"][1])
+    # ZYX Euler angles: the body z axis makes the angle acos(cos(roll) cos(pitch)) with the
+    # world z axis (the tilt that morphquad.sim._status_of tests as R[2, 2])
+    tilt = float(np.degrees(np.arccos(np.clip(np.cos(roll) * np.cos(pitch), -1.0, 1.0))))
+    checks = [
+        ("position |pos_w|", float(np.linalg.norm(at["pos_w"])), lim.position, "m"),
+        ("speed |vel_w|", float(np.linalg.norm(at["vel_w"])), lim.speed, "m/s"),
+        ("body rate |omega_b|", float(np.linalg.norm(at["omega_b"])), lim.rate, "rad/s"),
+        ("tilt", tilt, lim.tilt_deg, "deg"),
+    ]
+    tripped = [
+        f"{name} = {value:.4g} {unit} > limit {limit:g} {unit}"
+        for name, value, limit, unit in checks
+        if value > limit
+    ]
+    what = "; ".join(tripped) or "a divergence limit"
+    return f"{what} at t = {t:.3f} s (set [limits] in the scenario to change the limits)"
+
+
+def check_output_dir(path: str | Path, option: str = "--out") -> Path:
+    """Refuse an output folder that cannot receive results, before any work is done.
+
+    Accepts an existing writable folder or a path whose nearest existing parent is a writable
+    folder (nothing is created). Raises :class:`ConfigError` naming ``option`` when ``path`` is
+    an existing file, lies under a file, or cannot be written (a probe file is created and
+    removed, which also catches read-only file systems where ``os.access`` says yes).
+    """
+    out = Path(path)
+    if out.exists() and not out.is_dir():
+        raise ConfigError(
+            option,
+            str(out),
+            "a folder for the results",
+            "it is an existing file; choose another folder",
+        )
+    parent = out
+    while not parent.exists():
+        if parent.parent == parent:
+            break
+        parent = parent.parent
+    if parent.exists() and not parent.is_dir():
+        raise ConfigError(
+            option,
+            str(out),
+            "a folder for the results",
+            f"{parent} is a file, so no folder can be created under it; choose another folder",
+        )
+    try:
+        if not os.access(parent, os.W_OK | os.X_OK):
+            raise PermissionError(13, "permission denied", str(parent))
+        with tempfile.NamedTemporaryFile(dir=parent, prefix=".morphquad-probe-"):
+            pass
+    except OSError as err:
+        raise ConfigError(
+            option,
+            str(out),
+            "a folder this process can write",
+            f"{parent} is not writable ({err.strerror or err}); choose another folder or fix "
+            "its permissions",
+        ) from None
+    return out

@@ -63,18 +63,25 @@ Layout of the package:
 
 from __future__ import annotations
 
+import functools
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+from ..sim import Scenario, check_log_memory
+from . import batch as _batch
 from .batch import (
     METRICS,
     BatchResult,
     compute_chunk,
     metrics_from_logs,
-    simulate_batch,
     summary_statistics,
 )
 from .batch import SummaryAccumulator as SummaryAccumulator
 from .study import Executor as Executor
+from .study import StudyInterrupted as StudyInterrupted
 from .study import main as main
 from .study import run_study
+from .study import scenario_fingerprint as scenario_fingerprint
 from .study import write_report as write_report
 from .vary import (
     VarySpec,
@@ -85,6 +92,40 @@ from .vary import (
     scenario_for_run,
     vary_registry,
 )
+
+
+@functools.wraps(_batch.simulate_batch)
+def simulate_batch(
+    scenario: Scenario,
+    n_runs: int,
+    *,
+    seed: int = 0,
+    vary: Mapping[str, str] | Sequence[str] | None = None,
+    summary_only: bool = False,
+    chunk_size: int | None = None,
+    max_log_bytes: int | None = None,
+    **kwargs: Any,
+) -> BatchResult:
+    # The boundary checks of the public entry point, before any compilation: a scenario object,
+    # and full logs that fit in memory (see morphquad.sim.check_log_memory).
+    if not isinstance(scenario, Scenario):
+        raise TypeError(
+            f"simulate_batch: scenario must be a morphquad.Scenario, got "
+            f"{type(scenario).__name__} {scenario!r}; load it first: "
+            "simulate_batch(morphquad.load_scenario(...), n_runs)"
+        )
+    if not summary_only and isinstance(n_runs, int) and n_runs > 0:
+        check_log_memory(scenario, n_runs, max_log_bytes, what="simulate_batch")
+    return _batch.simulate_batch(
+        scenario,
+        n_runs,
+        seed=seed,
+        vary=vary,
+        summary_only=summary_only,
+        chunk_size=chunk_size,
+        **kwargs,
+    )
+
 
 __all__ = [
     "METRICS",

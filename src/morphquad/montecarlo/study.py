@@ -8,19 +8,24 @@ default, Dask with :mod:`morphquad.distributed`).
 from __future__ import annotations
 
 import dataclasses
+import enum
 import hashlib
 import json
 import os
+import shutil
 import sys
 import time
+import zipfile
 from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+import jax
 import numpy as np
 
 from ..errors import ConfigError
-from ..sim import Scenario
+from ..results import check_output_dir
+from ..sim import Scenario, build_model
 from .batch import (
     METRICS,
     BatchResult,
@@ -30,46 +35,190 @@ from .batch import (
     _scalarized,
     compute_chunk,
 )
-from .vary import _vary_dict, parse_vary
+from .vary import _vary_dict, parse_vary, scenario_for_run
 
-__all__ = ["Executor", "main", "run_study", "write_report"]
+__all__ = [
+    "Executor",
+    "StudyInterrupted",
+    "main",
+    "run_study",
+    "scenario_fingerprint",
+    "write_report",
+]
 
-_FORMAT = "morphquad-montecarlo/1"
+_FORMAT = "morphquad-montecarlo/2"
+_REPORT_FILES = ("summary.json", "metrics.csv", "hist_metrics.png", "worst_runs.png")
+
+# --------------------------------------------------------------------------------------------
+# Fingerprints: every value that can change a run
+
+
+def _feed(h: Any, obj: Any, depth: int = 0) -> None:
+    """Write a canonical, type-tagged serialisation of ``obj`` into the hash ``h``.
+
+    Arrays by dtype, shape and bytes; dataclasses and equinox modules field by field (static
+    fields included) under their type's qualified name; containers item by item.
+    """
+    if depth > 64:
+        raise ConfigError("scenario", type(obj).__name__, "a configuration nested < 64 deep")
+    w = h.update
+    if obj is None or isinstance(obj, bool | str | int | float | complex):
+        w(f"{type(obj).__name__}:{obj!r};".encode())
+    elif isinstance(obj, enum.Enum):
+        w(f"enum:{type(obj).__qualname__}.{obj.name};".encode())
+    elif isinstance(obj, np.ndarray | np.generic | jax.Array):
+        a = np.ascontiguousarray(np.asarray(obj))
+        w(f"array:{a.dtype.str}:{a.shape};".encode())
+        w(a.tobytes())
+    elif dataclasses.is_dataclass(obj) and not isinstance(obj, type):
+        w(f"dc:{type(obj).__module__}.{type(obj).__qualname__}{{".encode())
+        for f in dataclasses.fields(obj):
+            w(f"{f.name}=".encode())
+            _feed(h, getattr(obj, f.name, None), depth + 1)
+        w(b"}")
+    elif isinstance(obj, Mapping):
+        w(f"map:{len(obj)}{{".encode())
+        for k in sorted(obj, key=repr):
+            _feed(h, k, depth + 1)
+            _feed(h, obj[k], depth + 1)
+        w(b"}")
+    elif isinstance(obj, list | tuple):
+        w(f"{type(obj).__name__}:{len(obj)}[".encode())
+        for x in obj:
+            _feed(h, x, depth + 1)
+        w(b"]")
+    elif isinstance(obj, os.PathLike):
+        w(f"path:{os.fspath(obj)};".encode())
+    elif callable(obj):  # a user's function inside a component: its qualified name
+        name = getattr(obj, "__qualname__", type(obj).__qualname__)
+        w(f"fn:{getattr(obj, '__module__', '')}.{name};".encode())
+    else:
+        w(f"obj:{type(obj).__module__}.{type(obj).__qualname__}:{obj!r};".encode())
+
+
+def _digest(obj: Any) -> str:
+    h = hashlib.sha256()
+    _feed(h, obj)
+    return h.hexdigest()[:16]
+
+
+def scenario_fingerprint(scenario: Scenario) -> dict[str, str]:
+    """A hash of each field of the fully resolved scenario (name and description excluded).
+
+    Defaults left as None are resolved as :func:`~morphquad.sim.build_model` resolves them
+    (the default airframe, the controller's airframe, the hover set point, the held X shape),
+    so the hash covers the values a run uses, including the contents of airframe files.
+    Name and description cannot change a run and are left out.
+    """
+    model = build_model(scenario)
+    resolved = {
+        "airframe": model.airframe,
+        "controller_airframe": model.controller.airframe,
+        "reference": model.reference,
+        "morph": model.morph,
+    }
+    out: dict[str, str] = {}
+    for f in dataclasses.fields(scenario):
+        if f.name in ("name", "description"):
+            continue
+        value = getattr(scenario, f.name)
+        out[f.name] = _digest(resolved.get(f.name, value) if value is None else value)
+    return out
+
 
 # --------------------------------------------------------------------------------------------
 # Resumable studies on disk
-
-
-def _fingerprint(scenario: Scenario) -> str:
-    return hashlib.sha256(repr(scenario).encode()).hexdigest()[:16]
 
 
 def _chunk_path(out: Path, c: int) -> Path:
     return out / "chunks" / f"chunk_{c:05d}.npz"
 
 
-def _save_chunk(path: Path, res: Mapping[str, Any]) -> None:
+def _write_atomic(path: Path, text: str) -> None:
+    tmp = path.with_name(f".{path.name}.tmp")
+    tmp.write_text(text)
+    os.replace(tmp, path)
+
+
+def _save_chunk(path: Path, res: Mapping[str, Any], study: str = "") -> None:
     arrays = {k: np.asarray(res[k]) for k in ("index", "seed", "status", "step_end")}
     arrays.update({f"m:{k}": v for k, v in res["metrics"].items()})
     arrays.update({f"p:{k}": v for k, v in res["params"].items()})
+    arrays["study"] = np.asarray(study)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + ".tmp.npz")
     np.savez(tmp, **arrays)  # type: ignore[arg-type]
+    with open(tmp, "rb+") as f:  # on disk before the rename, so a crash leaves no torn file
+        os.fsync(f.fileno())
     os.replace(tmp, path)  # atomic: a chunk file on disk is always complete
 
 
-def _load_chunk(path: Path, expect: int) -> dict[str, Any] | None:
-    try:
-        with np.load(path) as z:
+def _read_chunk(path: Path, expect: int, study: str = "") -> tuple[dict[str, Any] | None, str]:
+    """``(chunk, "")``, or ``(None, why it cannot be used)``."""
+    try:  # our own file handle: np.load leaves it open when the zip is unreadable
+        with open(path, "rb") as f, np.load(f) as z:
             res: dict[str, Any] = {k: z[k] for k in ("index", "seed", "status", "step_end")}
             res["metrics"] = {k[2:]: z[k] for k in z.files if k.startswith("m:")}
             res["params"] = {k[2:]: z[k] for k in z.files if k.startswith("p:")}
-    except (OSError, ValueError, KeyError, EOFError):
-        return None
+            owner = str(z["study"]) if "study" in z.files else ""
+    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as err:
+        return None, f"truncated or corrupt ({type(err).__name__}: {err})"
+    if owner != study:
+        return None, "from another study (its fingerprint differs from the manifest)"
     if res["index"].size != expect or set(res["metrics"]) != set(METRICS):
-        return None
+        return None, f"incomplete (expected {expect} runs and the metrics {', '.join(METRICS)})"
+    sizes = {np.asarray(v).shape[:1] for v in (*res["metrics"].values(), res["status"])}
+    if sizes != {(expect,)}:
+        return None, f"inconsistent (arrays of {sorted(sizes)} runs, expected {expect})"
     res["logs"] = None
-    return res
+    return res, ""
+
+
+def _load_chunk(path: Path, expect: int, study: str = "") -> dict[str, Any] | None:
+    return _read_chunk(path, expect, study)[0]
+
+
+class StudyInterrupted(KeyboardInterrupt):
+    """Ctrl-C during :func:`run_study`: the finished chunks are on disk; rerunning resumes.
+
+    Attributes:
+        saved: runs saved in ``out``. total: runs of the study. out: the study folder.
+    """
+
+    def __init__(self, saved: int, total: int, out: Path) -> None:
+        self.saved, self.total, self.out = saved, total, out
+        super().__init__(
+            f"interrupted: {saved} of {total} runs saved in {out}; rerun the same command to resume"
+        )
+
+
+def _manifest_diff(old: Mapping[str, Any], new: Mapping[str, Any]) -> list[str]:
+    """The differing entries of two manifests, named (``scenario.<field>`` for the scenario)."""
+    diff: list[str] = []
+    old_fp, new_fp = old.get("fingerprint"), new["fingerprint"]
+    if not isinstance(old_fp, Mapping):
+        diff.append("scenario (the folder was written by an older morphquad)")
+    else:
+        diff += [
+            f"scenario.{k}"
+            for k in sorted(set(old_fp) | set(new_fp))
+            if old_fp.get(k) != new_fp.get(k)
+        ]
+    for k, v in new.items():
+        if k in ("scenario", "fingerprint", "study"):
+            continue
+        if old.get(k) != v:
+            diff.append(f"{k} ({old.get(k)!r} -> {v!r})")
+    return diff
+
+
+def _clear_study(out: Path) -> None:
+    """Remove a study's manifest, chunks and report (the manifest first: never a manifest
+    beside chunks of another study)."""
+    (out / "manifest.json").unlink(missing_ok=True)
+    shutil.rmtree(out / "chunks", ignore_errors=True)
+    for name in _REPORT_FILES:
+        (out / name).unlink(missing_ok=True)
 
 
 class _Progress:
@@ -123,13 +272,17 @@ def run_study(
     executor: Executor | None = None,
     figures: bool = True,
     layout: Layout = "auto",
+    overwrite: bool = False,
 ) -> BatchResult:
     """A resumable summary-only study written chunk by chunk under ``out``.
 
-    ``out/manifest.json`` records the scenario, seed, vary specification and chunking;
-    ``out/chunks/chunk_NNNNN.npz`` holds each finished chunk (written atomically). Calling
-    again with the same arguments skips the chunks on disk, so an interrupted study resumes
-    where it stopped. When every chunk is done, ``summary.json``, ``metrics.csv`` and the
+    ``out/manifest.json`` records the scenario's fingerprint (a hash of each field of the fully
+    resolved scenario, :func:`scenario_fingerprint`), seed, vary specification, chunking, layout
+    and the morphquad version; ``out/chunks/chunk_NNNNN.npz`` holds each finished chunk
+    (written atomically, tagged with the study's hash). Calling again with the same arguments
+    skips the chunks on disk, so an interrupted study resumes where it stopped; a truncated,
+    corrupt or foreign chunk is reported on stderr and recomputed. A folder holding another
+    study is refused, naming what differs, unless ``overwrite``. When every chunk is done, ``summary.json``, ``metrics.csv`` and the
     figures ``hist_metrics.png`` and ``worst_runs.png`` are written.
 
     Args:
@@ -143,19 +296,31 @@ def run_study(
             default serial (see :mod:`morphquad.distributed`).
         figures: write the figures (matplotlib, Agg backend).
         layout: how the chunks are compiled (:data:`~morphquad.montecarlo.batch.Layout`).
+        overwrite: discard whatever study ``out`` holds and recompute.
 
     Raises:
-        ConfigError: ``out`` holds a different study.
+        ConfigError: ``out`` holds a different study, is a file or is not writable; a vary
+            path does not exist in this scenario (nothing is written then).
+        StudyInterrupted: Ctrl-C (a ``KeyboardInterrupt``); the finished chunks are saved.
     """
+    import morphquad
+
+    if not isinstance(scenario, Scenario):
+        raise TypeError(
+            f"run_study: scenario must be a morphquad.Scenario, got {type(scenario).__name__} "
+            f"{scenario!r}; load it first: run_study(morphquad.load_scenario(...), ...)"
+        )
     specs = parse_vary(vary)
     size, n_chunks = _chunk_layout(n_runs, chunk_size, True)
     _scalarized(scenario, int(n_runs), size, layout)  # checks ``layout``
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    manifest = {
+    out = check_output_dir(out, "out")
+    # Every vary path is resolved and drawn once (run 0) before anything is written, so a typo
+    # or an unknown path leaves no manifest behind.
+    build_model(scenario_for_run(scenario, 0, int(seed), [s.text for s in specs]))
+    manifest: dict[str, Any] = {
         "format": _FORMAT,
         "scenario": scenario_source or scenario.name,
-        "scenario_fingerprint": _fingerprint(scenario),
+        "fingerprint": scenario_fingerprint(scenario),
         "runs": int(n_runs),
         "seed": int(seed),
         "vary": _vary_dict(specs),
@@ -165,26 +330,52 @@ def run_study(
         "duration": scenario.duration,
         "dt": scenario.dt,
         "layout": layout,
+        "morphquad_version": morphquad.__version__,
     }
+    study = _digest({k: v for k, v in manifest.items() if k != "scenario"})
+    manifest["study"] = study
     mpath = out / "manifest.json"
     if mpath.exists():
-        old = json.loads(mpath.read_text())
-        diff = [k for k in manifest if k != "scenario" and old.get(k) != manifest[k]]
-        if diff:
+        try:
+            old = json.loads(mpath.read_text())
+        except (OSError, ValueError):
+            old = {}
+        diff = _manifest_diff(old, manifest) if old.get("study") != study else []
+        if old.get("study") != study and not diff:
+            diff = ["the study hash"]
+        if diff and not overwrite:
             raise ConfigError(
                 "out",
                 str(out),
                 "a new folder or the folder of this same study",
-                f"it holds another study (differs in {', '.join(diff)}); use another --out",
+                f"it holds another study (differs in {', '.join(diff)}); add --overwrite "
+                "(overwrite=True) to recompute it there, or choose another --out",
             )
-    else:
-        mpath.write_text(json.dumps(manifest, indent=2))
+    fresh = overwrite or not mpath.exists()
     done: dict[int, dict[str, Any]] = {}
-    for c in range(n_chunks):
+    for c in range(0 if fresh else n_chunks):
         expect = min(size, n_runs - c * size)
         p = _chunk_path(out, c)
-        if p.exists() and (res := _load_chunk(p, expect)) is not None:
+        if not p.exists():
+            continue
+        res, why = _read_chunk(p, expect, study)
+        if res is None:
+            print(f"montecarlo: {p} is {why}; recomputing chunk {c}", file=sys.stderr)
+            p.unlink(missing_ok=True)
+        else:
             done[c] = res
+
+    def start() -> None:
+        # A new study is written when its first chunk has been computed: a failure before that
+        # (an invalid draw, an unreachable worker, Ctrl-C) leaves the folder as it was. Then
+        # the old study goes (manifest first) and the new manifest is written.
+        nonlocal fresh
+        if fresh:
+            _clear_study(out)
+            out.mkdir(parents=True, exist_ok=True)
+            _write_atomic(mpath, json.dumps(manifest, indent=2))
+            fresh = False
+
     todo = [c for c in range(n_chunks) if c not in done]
     if max_chunks is not None:
         todo = todo[: max(int(max_chunks), 0)]
@@ -192,11 +383,16 @@ def run_study(
     task = _ChunkTask(scenario, int(n_runs), size, int(seed), tuple(s.text for s in specs), layout)
     try:
         for c, res in (executor or _serial)(task, todo):
-            _save_chunk(_chunk_path(out, c), res)
+            start()
+            _save_chunk(_chunk_path(out, c), res, study)
             done[c] = res
             bar.update(int(res["index"].size))
+    except KeyboardInterrupt:
+        saved = sum(int(r["index"].size) for r in done.values())
+        raise StudyInterrupted(saved, int(n_runs), out) from None
     finally:
         bar.close()
+    start()
     result = _merge(scenario, seed, specs, list(done.values()))
     if len(done) == n_chunks:
         write_report(result, out, figures=figures)
@@ -297,8 +493,10 @@ def main(args: Any) -> int:
     """``morphquad montecarlo`` (arguments defined in :mod:`morphquad.cli`)."""
     from ..scenario import load_scenario
 
+    check_output_dir(args.out)
     scenario = load_scenario(args.scenario)
     specs = parse_vary(list(args.vary))
+    overwrite = bool(getattr(args, "overwrite", False))
     common = dict(
         seed=args.seed,
         vary=[s.text for s in specs],
@@ -306,15 +504,30 @@ def main(args: Any) -> int:
         progress=not args.no_progress,
         scenario_source=str(args.scenario),
         layout=args.layout,
+        overwrite=overwrite,
     )
-    if args.workers is not None or args.scheduler is not None:
-        from ..distributed import run_study_distributed
+    try:
+        if args.workers is not None or args.scheduler is not None:
+            from ..distributed import run_study_distributed
 
-        result = run_study_distributed(
-            scenario, args.runs, args.out, workers=args.workers, scheduler=args.scheduler, **common
+            result = run_study_distributed(
+                scenario,
+                args.runs,
+                args.out,
+                workers=args.workers,
+                scheduler=args.scheduler,
+                **common,
+            )
+        else:
+            result = run_study(scenario, args.runs, args.out, **common)
+    except StudyInterrupted as stop:
+        again = " without --overwrite" if overwrite else ""
+        print(
+            f"morphquad: interrupted: {stop.saved} of {stop.total} runs saved in {stop.out}; "
+            f"rerun the same command{again} to resume",
+            file=sys.stderr,
         )
-    else:
-        result = run_study(scenario, args.runs, args.out, **common)
+        return 130
     _print_summary(result.summary())
     print(f"results in {args.out} (summary.json, metrics.csv, hist_metrics.png, worst_runs.png)")
     return 0
