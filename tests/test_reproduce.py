@@ -3,16 +3,30 @@
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
+import math
+import shutil
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 import morphquad.reproduce as reproduce_mod
-from morphquad.errors import ExitStatus
+from morphquad.errors import ConfigError, ExitStatus
 from morphquad.plotting import plot_run
-from morphquad.reproduce import ASYM_IDS, CLAIMS, OSC_LIMIT, Report, main, reproduce
+from morphquad.reproduce import (
+    ASYM_IDS,
+    CLAIMS,
+    OSC_LIMIT,
+    OSC_RATIO,
+    THIN_MARGIN,
+    Report,
+    analysis,
+    main,
+    reproduce,
+    runs,
+)
 from morphquad.results import SimResult
 
 
@@ -95,7 +109,7 @@ def test_verdicts_agree_with_the_numbers(rep: Report) -> None:
     faster = all(m["gpi"]["lag_s"] <= m["eso"]["lag_s"] for m in rows)
     rise = est["steps"]["gpi"]["rise_time_s"] < est["steps"]["eso"]["rise_time_s"]
     assert (c["verdict"] != "fails") == (better and faster and rise)
-    # the conditions are stated with numbers: step overshoot about 3/4 (NOTES.md sec. 5), noise gain
+    # the conditions are stated with numbers: step overshoot about 3/4 (docs/paper-notes.md, section 5), noise gain
     assert 0.5 < est["steps"]["gpi"]["overshoot"] < 1.0
     assert est["steps"]["eso"]["overshoot"] < est["steps"]["gpi"]["overshoot"]
     assert est["noise"]["noise_gain_ratio"] > 3.0
@@ -150,12 +164,12 @@ def test_asymmetric_case_shows_the_options(rep: Report) -> None:
     assert all(rows[vid]["verdict"] in md for vid in ASYM_IDS)
     base = rows["default"]
     # folding one arm alone moves the CoG off the centre and makes Jxy nonzero in the full tensor
-    # (NOTES.md section 4); measured: CoG 9.2 mm, |Jxy| 4.7e-4 kg m^2 once the arm is folded
+    # (docs/paper-notes.md, section 4); measured: CoG 9.2 mm, |Jxy| 4.7e-4 kg m^2 once the arm is folded
     assert base["cog_max_m"] > 1e-3 and base["jxy_max_kgm2"] > 1e-4
     # ... and (almost) zero in the diagonal-only variant C6 (measured 1.4e-5 kg m^2, -97 %)
     assert rows["C6"]["jxy_max_kgm2"] < 0.1 * base["jxy_max_kgm2"] and rows["C6"]["model_changed"]
     # the 90 deg yaw step at 7 s saturates rotors (measured about 0.7 s in saturation), so the
-    # unbounded inverse C12 (NOTES.md C12: limits ignored) changes the closed loop (measured in the
+    # unbounded inverse C12 (docs/paper-notes.md C12: limits ignored) changes the closed loop (measured in the
     # full run: DIVERGED at 7.7 s, peak roll/pitch error 115 deg vs 16 deg)
     assert base["status"] == "SUCCESS" and base["saturated_s"] > 0.05
     assert rows["C12"]["outcome_changed"]
@@ -179,3 +193,241 @@ def test_main_prints_summary(
     out = capsys.readouterr().out
     for cid in CLAIMS:
         assert cid in out
+
+
+# --------------------------------------------------------------------------------------------
+# The scenario files are the one source of truth
+
+
+def _copy_paper_files(dst: Path) -> None:
+    for name in runs.PAPER_SCENARIOS:
+        shutil.copy(runs.scenario_file(name), dst / f"{name}.toml")
+
+
+def test_paper_scenarios_load_from_the_shipped_files() -> None:
+    scen, records = runs.load_paper_scenarios()
+    for name in runs.PAPER_SCENARIOS:
+        rec = records[name]
+        raw = runs.scenario_file(name).read_bytes()
+        assert rec["source"] == "file" and rec["file"] == f"{name}.toml"
+        assert rec["sha256"] == hashlib.sha256(raw).hexdigest()
+        assert scen[name].name == name
+        assert (rec["duration_s"], rec["dt_s"], rec["seed"]) == (
+            scen[name].duration,
+            scen[name].dt,
+            scen[name].seed,
+        )
+
+
+def test_broken_scenario_file_raises_naming_it(tmp_path: Path) -> None:
+    _copy_paper_files(tmp_path)
+    bad = tmp_path / "paper-case2.toml"
+    bad.write_text(bad.read_text() + "\nthis is = = not toml\n")
+    with pytest.raises(ConfigError, match=r"paper-case2\.toml.*valid UTF-8 TOML"):
+        runs.load_paper_scenarios(tmp_path)
+
+
+def test_invalid_scenario_key_raises_naming_the_file(tmp_path: Path) -> None:
+    _copy_paper_files(tmp_path)
+    bad = tmp_path / "paper-case3.toml"
+    bad.write_text(bad.read_text().replace("duration = 15.0", "durration = 15.0"))
+    with pytest.raises(ConfigError, match=r"paper-case3\.toml"):
+        runs.load_paper_scenarios(tmp_path)
+
+
+def test_missing_scenario_file_raises_naming_it(tmp_path: Path) -> None:
+    _copy_paper_files(tmp_path)
+    (tmp_path / "paper-morph.toml").unlink()
+    with pytest.raises(ConfigError, match=r"paper-morph\.toml"):
+        runs.load_paper_scenarios(tmp_path)
+
+
+# --------------------------------------------------------------------------------------------
+# New metrics on synthetic records (exact references)
+
+
+def _record(t: np.ndarray, **data: np.ndarray) -> SimResult:
+    return SimResult(t=t, data=data, status=ExitStatus.SUCCESS, scenario="synthetic")
+
+
+def test_truth_at_the_sample_instants() -> None:
+    # d_ext is logged at mid-sample, t_k + dt/2; interpolated back it equals d(t_k) up to
+    # d'' dt^2 / 8 (Taylor), 8 * 4 * 1e-6 / 8 = 4e-6 for 8 sin(2t) at dt = 1 ms
+    dt = 1e-3
+    t = np.arange(2000) * dt
+    d = np.zeros((len(t), 3))
+    d[:, 1] = 8 * np.sin(2 * (t + dt / 2))
+    rec = _record(t, d_ext=d, f_true=np.zeros_like(d))
+    at_k = analysis.true_disturbance(rec)[1:, 1]
+    assert np.max(np.abs(at_k - 8 * np.sin(2 * t[1:]))) < 4.1e-6
+    assert np.array_equal(analysis.true_disturbance(rec, "mid"), d)
+
+
+def test_yaw_growth_fit_recovers_an_exact_exponential() -> None:
+    # yaw error 1e-3 e^(a t) sin(w t) (w = 37.7 rad/s, the C9 mode): the envelope fit returns a;
+    # the window ends at the first saturation flag (1.8 s here)
+    dt, a, w = 1e-3, 1.2, 37.7
+    t = np.arange(3000) * dt
+    euler = np.zeros((len(t), 3))
+    euler[:, 2] = 1e-3 * np.exp(a * t) * np.sin(w * t)
+    sat = np.zeros((len(t), 4), bool)
+    sat[1800:, 2] = True
+    rec = _record(t, euler=euler, yaw_ref=np.zeros(len(t)), saturated=sat)
+    fit = analysis.yaw_growth_fit(rec)
+    assert fit["saturation_s"] == pytest.approx(1.8)
+    assert fit["fit_from_s"] == analysis.GROWTH_FROM
+    assert fit["fit_to_s"] < 1.8
+    # tolerance 2 %: the running-maximum envelope samples the peaks of a 6 Hz sine on a 1 ms grid
+    assert fit["rate_1_s"] == pytest.approx(a, rel=0.02)
+
+
+# --------------------------------------------------------------------------------------------
+# The reported figures (quick run)
+
+
+def test_report_states_version_and_configuration(rep: Report) -> None:
+    import importlib.metadata
+
+    import jax
+
+    import morphquad
+
+    data = json.loads((rep.out_dir / "report.json").read_text())
+    cfg = data["configuration"]
+    version = getattr(morphquad, "__version__", None) or importlib.metadata.version("morphquad")
+    assert cfg["morphquad_version"] == version
+    assert cfg["jax_version"] == jax.__version__
+    assert cfg["float_precision"] == "float64"  # conftest imports morphquad: x64 on
+    assert cfg["mode"] == "quick" and cfg["simulated_duration_s"] == reproduce_mod.QUICK_DURATION
+    for name in runs.PAPER_SCENARIOS:
+        f = cfg["scenario_files"][name]
+        raw = runs.scenario_file(name).read_bytes()
+        assert f["file"] == f"src/morphquad/scenarios/{name}.toml"
+        assert f["sha256"] == hashlib.sha256(raw).hexdigest()
+        assert cfg["dt_s"][name] == 1e-3 and cfg["seeds"][name] == 0
+        assert cfg["durations_s"][name] <= reproduce_mod.QUICK_DURATION
+    md = (rep.out_dir / "report.md").read_text()
+    assert "## Configuration" in md and f"morphquad {version}" in md
+    assert "**quick**" in md and f"JAX {jax.__version__}" in md
+    assert all(f["sha256"] in md for f in cfg["scenario_files"].values())
+
+
+def test_internal_part_lag(rep: Report) -> None:
+    # Fig. 4's internal part (f_true) ramps with the arms during the morph. For a ramp the ESO's
+    # error transfer function E(s) = s (s + 3 w0) / (s + w0)^3 leaves slope * 3/w0: a lag of
+    # 3/50 = 60 ms; the GPI (m = 4) has a zero of order 4 at s = 0 and tracks a ramp with none,
+    # to within a sample (f_true[k] contains the input u_k, computed from the estimate at k).
+    part = rep.estimation["internal_part"]
+    assert part["window_s"] == pytest.approx([7.0, 8.0], abs=2e-3)
+    for ch in ("roll", "pitch"):
+        m = part[ch]
+        # tolerance 8 ms: the internal part is a ramp only approximately (u varies during the
+        # morph) and the lag grid is 1 ms
+        assert m["eso"]["lag_s"] == pytest.approx(3 / 50, abs=8e-3)
+        assert m["gpi"]["lag_s"] <= 2e-3  # one sample + the 1 ms grid
+    c = rep.claim("internal_delay_le_0.2s")
+    assert "internal part" in c["measured"]
+    assert c["checks"]["max_gpi_internal_part_lag_s"] <= 2e-3
+
+
+def test_sine_estimation_at_consistent_times(rep: Report) -> None:
+    sine = rep.estimation["sine"]
+    assert sine["run"] == "paper-case2 GPI"
+    m = sine["pitch"]
+    dt, amp, w = 1e-3, 8.0, 2.0
+    # the half-sample offset of 8 sin(2t): d' dt / 2 = amp w dt / 2 cos(2t), whose mean square over
+    # [a, b] is (amp w dt / 2)^2 (1/2 + (sin(4b) - sin(4a)) / (8 (b - a))) (exact integral; about
+    # 5.66e-3 as an RMS over whole periods); a = 1 s (T_FROM), b = the quick duration
+    a, b = analysis.T_FROM, reproduce_mod.QUICK_DURATION
+    mean_cos2 = 0.5 + (math.sin(4 * b) - math.sin(4 * a)) / (8 * (b - a))
+    offset_rms = amp * w * dt / 2 * math.sqrt(mean_cos2)
+    # tolerance 0.5 %: the record ends one sample before b, and d' is a finite difference
+    assert m["half_sample_rms"] == pytest.approx(offset_rms, rel=5e-3)
+    # compared half a sample ahead, the GPI's error is that offset (to 5 %: the true residual and
+    # the morph's internal part add in quadrature)
+    g = m["gpi"]
+    assert g["rms_error_mid"] == pytest.approx(m["half_sample_rms"], rel=0.05)
+    # at consistent times: the steady residual of the error transfer function
+    # s^4 (s^2 + 6 w0 s + 15 w0^2) / (s + w0)^6 at s = 2j, times 8, as an RMS (analytic), the morph
+    # at 7-8 s adding some internal part (measured about +20 %): within [0.8, 1.5] of it
+    w0 = 50.0
+    s_ = 2j
+    e = s_**4 * (s_**2 + 6 * w0 * s_ + 15 * w0**2) / (s_ + w0) ** 6
+    analytic = amp * abs(e) / math.sqrt(2)
+    assert 0.8 * analytic < g["rms_error"] < 1.5 * analytic
+    assert g["inflation"] == pytest.approx(g["rms_error_mid"] / g["rms_error"])
+    assert g["inflation"] > 10
+    md = (rep.out_dir / "report.md").read_text()
+    assert "consistent times" in md and "half a sample ahead" in md
+
+
+def test_case3_margin_is_stated(rep: Report) -> None:
+    c = rep.claim("pd_gpi_no_oscillation_3s")
+    for case, m in rep.position.items():
+        chk = c["checks"][case]
+        ratio = m["pd"]["oscillation_after_3s"] / m["pd_gpi"]["oscillation_after_3s"]
+        assert chk["ratio"] == pytest.approx(ratio)
+        assert chk["ratio_margin"] == pytest.approx(ratio / OSC_RATIO - 1.0)
+        assert chk["thin_margin"] == (0 < ratio / OSC_RATIO - 1 < THIN_MARGIN)
+        assert f"({ratio:.1f}x)" in c["measured"]
+    # measured: Case 3's PD oscillates 11-12x PD+GPI's (quick; 10.9x in the full run) against the
+    # 10x criterion, a thin margin that the report says in words; Cases 1 and 2 pass by far
+    chk = c["checks"]["paper-case3"]
+    assert chk["thin_margin"]
+    r3 = chk["ratio"]
+    text = next(s for s in c["conditions"] if s.startswith("paper-case3: PD's amplitude"))
+    assert f"{r3:.1f}x" in text and f"{100 * (r3 / OSC_RATIO - 1):.0f} %" in text
+    assert "thin margin" in text
+    assert not c["checks"]["paper-case1"]["thin_margin"]
+
+
+def _linear_yaw_growth_independent(j_yy: float, j_zz: float) -> float:
+    """Growth rate of the sampled yaw loop with b = 1/Jyy on a plant with 1/Jzz, built here.
+
+    Plant ZOH by the augmented matrix exponential (scipy), observer matrices of the ZOH GPI,
+    state ordered (X_{k-1}, u_{k-1}, x1, x2) unlike the library's.
+    """
+    from scipy.linalg import expm
+
+    from morphquad.observers import GPIObserver, discrete_matrices
+
+    dt, kp, kd = 1e-3, 100.0, 20.0
+    b_p, b_m = 1.0 / j_zz, 1.0 / j_yy
+    aug = np.zeros((3, 3))
+    aug[0, 1], aug[1, 2] = 1.0, b_p
+    ez = expm(aug * dt)
+    ad, bd = ez[:2, :2], ez[:2, 2]
+    phi, gam, gain = discrete_matrices(GPIObserver(4, 50.0, dt))
+    n = len(gain)
+    c = np.eye(n)[0]
+    # X_k = (I - L C)(Phi X_{k-1} + Gamma b_m u_{k-1}) + L x1_k
+    m_x = (np.eye(n) - np.outer(gain, c)) @ phi
+    m_u = (np.eye(n) - np.outer(gain, c)) @ gam * b_m
+    rows_x = np.hstack([m_x, m_u[:, None], gain[:, None], np.zeros((n, 1))])
+    # u_k = -(kp x1_k + kd x2_k + X_k[2]) / b_m
+    row_u = -(rows_x[2] + np.r_[np.zeros(n + 1), kp, kd]) / b_m
+    big = np.zeros((n + 3, n + 3))
+    big[:n] = rows_x
+    big[n] = row_u
+    big[n + 1 :, n + 1 :] = ad
+    big[n + 1 :] += np.outer(bd, row_u)
+    return float(np.log(np.max(np.abs(np.linalg.eigvals(big)))) / dt)
+
+
+def test_c9_growth_before_saturation_matches_the_linear_loop(rep: Report, af) -> None:
+    import morphquad as mq
+
+    j = np.asarray(mq.mass_properties(af, np.deg2rad(np.full(4, 45.0))).inertia)
+    lin = _linear_yaw_growth_independent(j[1, 1], j[2, 2])
+    assert 1.1 < lin < 1.35  # unstable: Jyy/Jzz = 0.51 (docs/paper-notes.md C9)
+    row = next(v for v in rep.variants if v["id"] == "C9")
+    fit = row["yaw_growth"]
+    # the rotors saturate a few seconds in (measured 2.03 s), and the fit stops before that
+    assert fit["saturation_s"] is not None and 1.0 < fit["saturation_s"] < 4.0
+    assert fit["fit_to_s"] < fit["saturation_s"]
+    assert row["linear_yaw_growth_rate_1_s"] == pytest.approx(lin, rel=1e-6)
+    # the simulated growth agrees with the linear sampled loop within 5 % (measured 0.3 %): the run is the full
+    # nonlinear vehicle under 8 sin(2t) on roll and pitch, with yaw coupled through the tilt
+    assert fit["rate_1_s"] == pytest.approx(lin, rel=0.05)
+    assert row["default_yaw_growth_rate_1_s"] < 0
+    assert f"{fit['saturation_s']:.3g} s" in row["key"]

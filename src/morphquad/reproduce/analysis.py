@@ -19,6 +19,24 @@ OSC_LIMIT = 0.005
 "oscillates" when its amplitude exceeds this and 10x the PD+GPI amplitude."""
 FLAT_AFTER = 0.1
 """The "flat part" of a square wave starts this long (s) after each edge."""
+LAG_MAX = 0.3
+"""Largest lag (s) tried by the estimation-lag fits."""
+LAG_NUM = 301
+"""Number of lags tried between 0 and :data:`LAG_MAX`: a 1 ms grid."""
+OSC_RATIO = 10.0
+"""PD "oscillates" when its amplitude after 3 s exceeds this multiple of PD+GPI's."""
+THIN_MARGIN = 0.25
+"""A criterion passed by less than this fraction (PD's ratio below 1.25 x :data:`OSC_RATIO`) is
+reported as a thin margin."""
+GROWTH_FROM = 1.0
+"""Start (s) of the yaw-growth fit: by then the decaying modes excited by the initial yaw error
+(slowest about -9 1/s in the linear sampled loop, C9 and default alike) are below 1e-3 of it."""
+GROWTH_FLOOR = 1.0e-6
+"""Yaw-error envelope (rad) below which the growth fit ignores samples (the numerical floor of a
+decaying run is about 1e-8 rad; the initial error 1 deg = 1.7e-2 rad)."""
+GROWTH_ENVELOPE = 0.1
+"""Length (s) of the running-maximum window that turns |yaw error| into its envelope (longer than
+half a period of the C9 yaw oscillation, 6 Hz)."""
 
 
 def _num(x: Any) -> float | None:
@@ -38,15 +56,46 @@ def _fmt(v: Any, unit: str = "", digits: int = 3) -> str:
     return f"{v:.{digits}g}{(' ' + unit) if unit else ''}"
 
 
-def estimation_metrics(result: Any, channels: list[int], t_from: float = T_FROM) -> dict:
+def external_at_samples(result: Any) -> np.ndarray:
+    """The external disturbance at the sample instants ``t_k`` (rad/s^2, shape ``(T, 3)``).
+
+    The simulation evaluates ``d_ext`` at mid-sample, ``t_k + dt/2``, and holds it over the sample
+    (:mod:`morphquad.sim`), while ``f_true`` and the estimates belong to ``t_k``; the value at
+    ``t_k`` is interpolated between the neighbouring mid-sample values, ``(d[k-1] + d[k]) / 2``
+    (error ``d'' dt^2 / 8``: 4e-6 rad/s^2 for 8 sin(2t) at 1 kHz), and ``d[0]`` at the first sample.
+    """
+    d = np.asarray(result["d_ext"])
+    if len(d) < 2:
+        return d
+    return np.concatenate([d[:1], 0.5 * (d[1:] + d[:-1])])
+
+
+def true_disturbance(result: Any, timing: str = "sample") -> np.ndarray:
+    """The true lumped disturbance ``f_true + d_ext`` of each channel (rad/s^2, ``(T, 3)``).
+
+    ``timing="sample"`` (used by every metric): at the sample instants ``t_k``, the time of the
+    estimate it is compared with (:func:`external_at_samples`); ``"mid"``: ``d_ext`` as logged,
+    half a sample ahead of the estimate.
+    """
+    if timing not in ("sample", "mid"):
+        raise ValueError(f"timing: got {timing!r}, expected 'sample' or 'mid'")
+    ext = external_at_samples(result) if timing == "sample" else np.asarray(result["d_ext"])
+    return np.asarray(result["f_true"]) + ext
+
+
+def estimation_metrics(
+    result: Any, channels: list[int], t_from: float = T_FROM, timing: str = "sample"
+) -> dict:
     """GPI (controller) and ESO (monitor) estimates vs the true lumped disturbance f_true + d_ext.
 
-    Per channel and observer: RMS error, peak error, lag (s) after ``t_from``.
+    The truth is taken at the estimate's own sample instant (``timing``, see
+    :func:`true_disturbance`). Per channel and observer: RMS error, peak error, lag (s) after
+    ``t_from``.
     """
     from .. import metrics as mt
 
     t = result.t
-    true = result["f_true"] + result["d_ext"]
+    true = true_disturbance(result, timing)
     ests = {"gpi": result["est_f"], "eso": result["mon0_f"]}
     out: dict[str, Any] = {}
     names = ("roll", "pitch", "yaw")
@@ -57,12 +106,94 @@ def estimation_metrics(result: Any, channels: list[int], t_from: float = T_FROM)
             peak = mt.peak_error(t, est[:, ch] - true[:, ch], t_from)
             sel = t >= t_from
             lag = (
-                mt.estimation_lag(t[sel], true[sel, ch], est[sel, ch], 0.3, num_lags=301)
+                mt.estimation_lag(t[sel], true[sel, ch], est[sel, ch], LAG_MAX, num_lags=LAG_NUM)
                 if sel.sum() > 400
                 else np.nan
             )
             row[obs] = {"rms_error": _num(rms), "peak_error": _num(peak), "lag_s": _num(lag)}
         row["true_rms"] = _num(mt.rmse(t, true[:, ch], t_from))
+        out[names[ch]] = row
+    return out
+
+
+def morph_window(result: Any) -> tuple[float, float] | None:
+    """First and last sample time (s) at which any logged arm angle moves; None if none moves."""
+    arm = np.asarray(result["arm_angle"])
+    if len(arm) < 2:
+        return None
+    moving = np.nonzero(np.any(np.abs(np.diff(arm, axis=0)) > 1e-9, axis=1))[0]
+    if moving.size == 0:
+        return None
+    t = result.t
+    return float(t[moving[0]]), float(t[moving[-1] + 1])
+
+
+def internal_lag_metrics(result: Any, channels: list[int]) -> dict:
+    """Lag (s) of both estimates on the internal part of the disturbance, during the morph.
+
+    Internal part: the true lumped disturbance minus the known external one, which is ``f_true``
+    (``x2' - b u - d_ext``, logged at ``t_k``); of an estimate, the estimate minus the external
+    disturbance at the same instant (:func:`external_at_samples`). The lag
+    (:func:`morphquad.metrics.estimation_lag`, as for the total) is fitted on the morph
+    (:func:`morph_window`), where the internal part ramps with the arms: the record is cut to the
+    morph, so the lags are scored from :data:`LAG_MAX` after its start, which leaves out the
+    observers' transient to the start of the ramp (and, in ``paper-internal``, a square-wave edge
+    of the pitch disturbance at the same instant). For a ramp the ESO (m = 1) lags by 3/w0 and a
+    GPI with m >= 2 by none (its error transfer function has a zero of order m at s = 0). Per
+    channel and observer the lag and, over the same scored samples, the RMS error. ``{}`` without a
+    morph in the record.
+    """
+    from .. import metrics as mt
+
+    win = morph_window(result)
+    if win is None:
+        return {}
+    t = result.t
+    sel = (t >= win[0]) & (t <= win[1])
+    ext = external_at_samples(result)
+    f_int = np.asarray(result["f_true"])
+    names = ("roll", "pitch", "yaw")
+    out: dict[str, Any] = {"window_s": [win[0], win[1]], "scored_from_s": win[0] + LAG_MAX}
+    for ch in channels:
+        row: dict[str, Any] = {}
+        for obs, key in (("gpi", "est_f"), ("eso", "mon0_f")):
+            est_int = np.asarray(result[key])[:, ch] - ext[:, ch]
+            lag = mt.estimation_lag(t[sel], f_int[sel, ch], est_int[sel], LAG_MAX, num_lags=LAG_NUM)
+            err = mt.rmse(t[sel], est_int[sel] - f_int[sel, ch], win[0] + LAG_MAX)
+            row[obs] = {"lag_s": _num(lag), "rms_error": _num(err)}
+        row["true_rms"] = _num(mt.rmse(t[sel], f_int[sel, ch], win[0] + LAG_MAX))
+        out[names[ch]] = row
+    return out
+
+
+def sine_estimation(result: Any, channels: list[int], t_from: float = T_FROM) -> dict:
+    """RMS estimation errors under a sine disturbance, at consistent times and half a sample off.
+
+    ``rms_error``: against the truth at the estimate's sample instant; ``rms_error_mid``: against
+    ``d_ext`` as logged, half a sample ahead (what earlier reports compared); ``inflation``: their
+    ratio. The half-sample offset alone gives an RMS of ``|d'| dt / 2 / sqrt(2)``
+    (``half_sample_rms``, from the logged ``d_ext``).
+    """
+    from .. import metrics as mt
+
+    t = result.t
+    d = np.asarray(result["d_ext"])
+    dt = float(np.median(np.diff(t))) if len(t) > 1 else float("nan")
+    names = ("roll", "pitch", "yaw")
+    out: dict[str, Any] = {}
+    for ch in channels:
+        row: dict[str, Any] = {}
+        for obs, key in (("gpi", "est_f"), ("eso", "mon0_f")):
+            est = np.asarray(result[key])[:, ch]
+            cons = _num(mt.estimation_error(t, true_disturbance(result)[:, ch], est, t_from))
+            mid = _num(mt.estimation_error(t, true_disturbance(result, "mid")[:, ch], est, t_from))
+            row[obs] = {
+                "rms_error": cons,
+                "rms_error_mid": mid,
+                "inflation": None if not cons or mid is None else mid / cons,
+            }
+        slope = np.gradient(d[:, ch], t) if len(t) > 2 else np.zeros(len(t))
+        row["half_sample_rms"] = _num(mt.rmse(t, 0.5 * dt * slope, t_from))
         out[names[ch]] = row
     return out
 
@@ -172,19 +303,94 @@ def _attitude_summary(result: Any) -> dict:
     }
 
 
-def _yaw_growth(res: Any) -> float | None:
-    """Exponential growth rate (1/s) of the yaw-error envelope between [0.5, 1.5) s and [t1-1, t1)
-    with t1 = min(7 s, end of run): the X shape holds until the morph at 7 s."""
+def first_saturation_time(result: Any) -> float | None:
+    """Time (s) of the first sample with any rotor at a speed limit (logged ``saturated``)."""
+    sat = np.asarray(result["saturated"])
+    hit = np.nonzero(np.any(sat, axis=1) if sat.ndim > 1 else sat)[0]
+    return float(result.t[hit[0]]) if hit.size else None
+
+
+def _yaw_error(res: Any) -> np.ndarray:
+    return np.abs(np.angle(np.exp(1j * (np.asarray(res["euler"])[:, 2] - res["yaw_ref"]))))
+
+
+def yaw_growth_fit(res: Any, t_to: float | None = None) -> dict[str, Any]:
+    """Exponential growth rate (1/s) of the yaw error before the rotors saturate.
+
+    The envelope of |yaw error| (running maximum over the next :data:`GROWTH_ENVELOPE` s) is fitted
+    as ``log(envelope) = a + rate t`` by least squares over ``[GROWTH_FROM, t_to)``, ``t_to``
+    defaulting to the first rotor saturation (:func:`first_saturation_time`) or, without one, to
+    the morph start (7 s; the X shape holds until then) or the end of the run; samples whose
+    envelope is below :data:`GROWTH_FLOOR` and the last :data:`GROWTH_ENVELOPE` s (incomplete
+    windows) are left out.
+
+    Returns:
+        ``rate_1_s`` (None with fewer than 50 samples to fit), the window ``fit_from_s`` /
+        ``fit_to_s`` and ``saturation_s`` (None: no rotor saturates in the run).
+    """
     t = res.t
-    if len(t) < 2 or t[-1] < 3.0:
-        return None
-    y = np.abs(np.angle(np.exp(1j * (res["euler"][:, 2] - res["yaw_ref"]))))
-    t1 = min(7.0, float(t[-1]))
-    a = y[_window(t, 0.5, 1.5)].max()
-    b = y[_window(t, t1 - 1.0, t1)].max()
-    if a <= 0 or b <= 0:
-        return None
-    return float(np.log(b / a) / (t1 - 1.0))
+    t_sat = first_saturation_time(res) if len(t) else None
+    out: dict[str, Any] = {"rate_1_s": None, "saturation_s": t_sat, "fit_from_s": GROWTH_FROM}
+    if len(t) < 2:
+        return out | {"fit_to_s": None}
+    if t_to is None:
+        t_to = t_sat if t_sat is not None else min(7.0, float(t[-1]))
+    out["fit_to_s"] = t_to
+    y = _yaw_error(res)
+    dt = float(np.median(np.diff(t)))
+    w = max(1, int(round(GROWTH_ENVELOPE / dt)))
+    if len(y) <= w:
+        return out
+    from numpy.lib.stride_tricks import sliding_window_view
+
+    env = sliding_window_view(y, w).max(axis=1)  # env[k] = max(y[k : k + w])
+    te = t[: len(env)]
+    sel = (te >= GROWTH_FROM) & (te < t_to - GROWTH_ENVELOPE) & (env > GROWTH_FLOOR)
+    if sel.sum() < 50:
+        return out
+    rate, _ = np.polyfit(te[sel], np.log(env[sel]), 1)
+    out["rate_1_s"] = float(rate)
+    out["fit_to_s"] = float(te[sel][-1])
+    return out
+
+
+def linear_yaw_growth(
+    b_plant: float,
+    b_model: float,
+    dt: float = 1e-3,
+    kp: float = 100.0,
+    kd: float = 20.0,
+    extended_states: int = 4,
+    bandwidth: float = 50.0,
+) -> float:
+    """Growth rate (1/s) of the linear sampled yaw loop: the largest log|eigenvalue| / dt.
+
+    The loop of one sample ``dt`` (s): the double integrator ``x'' = b_plant u`` with ``u`` held
+    (exact ZOH), the current-form ZOH GPI (``extended_states``, ``bandwidth`` in rad/s;
+    :func:`morphquad.observers.discrete_matrices`) fed ``y_k`` and ``b_model u_{k-1}``, and the law
+    ``u_k = (-kp y_k - kd y'_k - f_hat_k) / b_model`` (``kp`` 1/s^2, ``kd`` 1/s, measured rate).
+    ``b_plant``, ``b_model`` in 1/(kg m^2). Positive: unstable.
+    """
+    from ..observers import GPIObserver, discrete_matrices
+
+    phi, gam, gain = discrete_matrices(GPIObserver(extended_states, bandwidth, dt))
+    n = len(gain)
+    ilc = np.eye(n) - np.outer(gain, np.eye(n)[0])
+    # state z = (x1, x2, X_{k-1} (n), u_{k-1})
+    nz = n + 3
+    xk = np.zeros((n, nz))
+    xk[:, 2 : 2 + n] = ilc @ phi
+    xk[:, -1] = ilc @ gam * b_model
+    xk[:, 0] += gain
+    uk = -(kp * np.eye(nz)[0] + kd * np.eye(nz)[1] + xk[2]) / b_model
+    a = np.zeros((nz, nz))
+    a[0, 0] = a[1, 1] = 1.0
+    a[0, 1] = dt
+    a[0] += 0.5 * dt**2 * b_plant * uk
+    a[1] += dt * b_plant * uk
+    a[2 : 2 + n] = xk
+    a[-1] = uk
+    return float(np.log(np.max(np.abs(np.linalg.eigvals(a)))) / dt)
 
 
 def _active_channels(result: Any) -> list[int]:

@@ -1,12 +1,13 @@
 """The runs of ``morphquad reproduce``: scenarios, the shared compiled layout, the list of runs.
 
-- the paper's scenarios (:func:`paper_scenario`: the built-in file, or an equivalent in-code
-  fallback) and the asymmetric case (:func:`asym_scenario`);
+- the paper's scenarios (:func:`paper_scenario`: the shipped TOML files, the one source of truth;
+  a missing or broken file raises :class:`~morphquad.errors.ConfigError` naming it) and the
+  asymmetric case (:func:`asym_scenario`);
 - the shared layout (:func:`canonical`): every run of one mode gets the same duration, the same
   ESO monitor and the same pytree layout, so that runs differing only in numbers share one
   compilation of :func:`morphquad.sim.simulate`; :func:`execute` cuts each result back to its
   scenario's own duration;
-- the paper-literal options of NOTES.md section 2 (:func:`_variants`) and the list of labelled
+- the paper-literal options (corrections C1-C16 of ``docs/paper-notes.md``) (:func:`_variants`) and the list of labelled
   runs (:func:`plan_runs`), executed in order by :func:`execute`.
 """
 
@@ -18,6 +19,7 @@ import sys
 import time
 import warnings
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -55,74 +57,66 @@ def _arr(*xs: float) -> list[Any]:
     return [jnp.asarray(x) for x in xs]
 
 
-def _fallback_scenario(name: str) -> Any:
-    """Equivalent in-code scenario, used only where the built-in file does not exist."""
-    from ..disturbances import ChannelDisturbance, Sine, Square
-    from ..morphing import paper_schedule
-    from ..references import Setpoints
-    from ..sim import ControllerConfig, InitialConditions, ObserverConfig, Scenario
+def scenario_file(name: str, folder: str | Path | None = None) -> Path:
+    """Path of the scenario file ``name`` (``<name>.toml``) in ``folder``.
 
-    mon = (ObserverConfig(kind="eso", extended_states=1, bandwidth=50.0),)
-    ctrl = ControllerConfig(monitors=mon)
-    hover = Setpoints([0.0], [[0.0, 0.0, -1.0]])
-    start = InitialConditions(pos_w=(0.0, 0.0, -1.0))
-    base = Scenario(name=name, duration=10.0, initial=start, reference=hover, controller=ctrl)
-    morph = paper_schedule()
-    sine = Sine(*_arr(8.0, 2.0))
-    square = Square(*_arr(2.0, 4.0))
-    if name == "paper-morph":
-        return base.replace(morph=morph, description="paper morph X -> H, 7-8 s (Fig. 2, 3)")
-    if name == "paper-internal":
-        return base.replace(
-            morph=morph,
-            disturbance=ChannelDisturbance(roll=sine, pitch=sine),
-            controller=dataclasses.replace(ctrl, b_mode="nominal"),
-            description="morph under 8 sin(2t) on roll and pitch, nominal b0 (Fig. 4, C15)",
-        )
-    if name == "paper-external":
-        return base.replace(
-            disturbance=ChannelDisturbance(roll=square),
-            description="square wave 2 rad/s^2, period 4 s, on roll (Fig. 5)",
-        )
-    origin = InitialConditions(pos_w=(0.0, 0.0, 0.0))
-    if name == "paper-case1":
-        return base.replace(
-            initial=origin,
-            morph=morph,
-            disturbance=ChannelDisturbance(roll=square),
-            description="square wave on roll, morph 7-8 s (Fig. 6)",
-        )
-    if name == "paper-case2":
-        return base.replace(
-            initial=origin,
-            reference=Setpoints([0.0], [[1.0, 0.0, -1.5]]),
-            morph=morph,
-            disturbance=ChannelDisturbance(pitch=sine),
-            description="8 sin(2t) on pitch, other operating point, morph 7-8 s (Fig. 7)",
-        )
-    if name == "paper-case3":
-        return base.replace(
-            initial=origin,
-            reference=Setpoints([0.0, 5.0], [[0.5, -0.5, -1.0], [1.0, 0.5, -1.5]]),
-            morph=morph,
-            disturbance=ChannelDisturbance(roll=sine, pitch=sine),
-            description="8 sin(2t) on roll and pitch, set point changes at 5 s (Fig. 8)",
-        )
-    raise KeyError(name)
+    ``folder`` defaults to the shipped scenarios, ``src/morphquad/scenarios``: the one source of
+    truth of the paper's scenarios.
+    """
+    if folder is None:
+        from importlib import resources
+
+        folder = str(resources.files("morphquad") / "scenarios")
+    return Path(folder) / f"{name}.toml"
 
 
-def paper_scenario(name: str) -> tuple[Any, str]:
-    """The built-in scenario ``name`` and where it came from (``"file"`` or ``"in-code"``)."""
-    from ..errors import MorphquadError
+def paper_scenario(name: str, folder: str | Path | None = None) -> tuple[Any, dict[str, Any]]:
+    """The paper scenario ``name`` from its file (:func:`scenario_file`) and the file's record.
 
+    There is no fallback: a missing, unreadable or invalid file raises.
+
+    Returns:
+        ``(scenario, record)``; ``record`` has the file name (``file``), its SHA-256 (``sha256``,
+        of the bytes that were parsed) and ``source`` = ``"file"``.
+
+    Raises:
+        ConfigError: the file is missing or invalid; the message names the file.
+    """
+    import hashlib
+    import tomllib
+
+    from ..errors import ConfigError, MorphquadError
+    from ..scenario.build import scenario_from_dict
+
+    path = scenario_file(name, folder)
+    fix = "restore the file shipped with morphquad (or reinstall it)"
     try:
-        from ..scenario import list_scenarios, load_scenario
-
-        if name in list_scenarios():
-            return load_scenario(name), "file"
-    except (ImportError, MorphquadError, FileNotFoundError):
-        pass
-    return _fallback_scenario(name), "in-code"
+        raw = path.read_bytes()
+    except OSError as exc:
+        raise ConfigError(
+            "scenario file", str(path), f"the readable scenario file of {name!r}", fix, str(path)
+        ) from exc
+    try:
+        data = tomllib.loads(raw.decode("utf-8"))
+    except (UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
+        raise ConfigError(
+            "file", str(path), "valid UTF-8 TOML", f"{exc}; {fix}", str(path)
+        ) from exc
+    try:
+        sc = scenario_from_dict(data, source=str(path), base_dir=path.parent)
+    except ConfigError:
+        raise  # already names the file (source=path)
+    except (MorphquadError, ValueError, TypeError, KeyError) as exc:
+        raise ConfigError("scenario", name, f"a valid scenario ({exc})", fix, str(path)) from exc
+    record = {
+        "source": "file",
+        "file": path.name,
+        "sha256": hashlib.sha256(raw).hexdigest(),
+        "duration_s": float(sc.duration),
+        "dt_s": float(sc.dt),
+        "seed": int(sc.seed),
+    }
+    return sc, record
 
 
 def asym_scenario(base: Any) -> Any:
@@ -130,7 +124,7 @@ def asym_scenario(base: Any) -> Any:
 
     Only arm 1 folds, from 45 to 0 deg, linearly between 7 and 8 s (45 deg/s, the default servo's
     limit; arms 2-4 stay at 45 deg), so the CoG leaves the centre and Jxy becomes nonzero
-    (NOTES.md section 4). The disturbances (8 sin(2t) on roll and pitch) stay; the set points are
+    (``docs/paper-notes.md``, the checks of the geometry). The disturbances (8 sin(2t) on roll and pitch) stay; the set points are
     the origin, (1, 1, -1) m NED at 3 s, and at 7 s, with the fold, a yaw step of
     :data:`ASYM_YAW_STEP_DEG` that drives rotors into their limits.
     """
@@ -212,7 +206,7 @@ def _truncate(result: Any, duration: float) -> Any:
 
 
 # --------------------------------------------------------------------------------------------
-# The variants (NOTES.md section 2)
+# The variants (the paper options of docs/paper-notes.md)
 
 
 def _variants() -> list[tuple[str, str, Callable[[Any], Any], str]]:
@@ -344,12 +338,18 @@ class _Progress:
             self.bar.close()
 
 
-def load_paper_scenarios() -> tuple[dict[str, Any], dict[str, str]]:
-    """The scenarios of :data:`PAPER_SCENARIOS` and where each came from (:func:`paper_scenario`)."""
-    loaded = {n: paper_scenario(n) for n in PAPER_SCENARIOS}
+def load_paper_scenarios(
+    folder: str | Path | None = None,
+) -> tuple[dict[str, Any], dict[str, dict[str, Any]]]:
+    """The scenarios of :data:`PAPER_SCENARIOS` and each one's file record (:func:`paper_scenario`).
+
+    Raises:
+        ConfigError: a scenario file is missing or invalid (the message names the file).
+    """
+    loaded = {n: paper_scenario(n, folder) for n in PAPER_SCENARIOS}
     scen = {n: s for n, (s, _) in loaded.items()}
-    source = {n: src for n, (_, src) in loaded.items()}
-    return scen, source
+    records = {n: rec for n, (_, rec) in loaded.items()}
+    return scen, records
 
 
 def _pd(sc: Any) -> Any:

@@ -11,16 +11,21 @@ import numpy as np
 from .analysis import (
     _ASYM_METRICS,
     OSC_LIMIT,
+    OSC_RATIO,
     T_FROM,
+    THIN_MARGIN,
     _active_channels,
     _asym_metrics,
     _fmt,
     _key_metric,
     _variant_metrics,
-    _yaw_growth,
     estimation_metrics,
+    internal_lag_metrics,
+    linear_yaw_growth,
     position_metrics,
+    sine_estimation,
     step_metrics,
+    yaw_growth_fit,
 )
 from .runs import ASYM_IDS, CASES, KICK_LABEL, NOISE_STD, VARIANT_BASE, YAW_KICK_DEG, _variants
 
@@ -46,13 +51,21 @@ CHANGE_TOL = 0.01
 # Tables
 
 
+SINE_RUN = "paper-case2 GPI"
+"""The run whose estimation errors under a sine alone are reported (8 sin(2t) on pitch, hover)."""
+
+
 def estimation_results(results: dict[str, Any]) -> dict[str, Any]:
-    """Fig. 4/5 metrics (GPI vs ESO), the square-wave steps and the noise run."""
+    """Fig. 4/5 metrics (GPI vs ESO), the internal part during the morph, the square-wave steps,
+    the noise run and the errors under a sine (:data:`SINE_RUN`) at consistent times."""
     internal = results["paper-internal GPI"]
     external = results["paper-external GPI"]
+    sine = results[SINE_RUN]
     est = {
         "internal": estimation_metrics(internal, [0, 1]),
         "external": estimation_metrics(external, _active_channels(external)),
+        "internal_part": internal_lag_metrics(internal, [0, 1]),
+        "sine": {"run": SINE_RUN, **sine_estimation(sine, _active_channels(sine))},
     }
     sq_ch = _active_channels(external)[0]
     steps = step_metrics(external, sq_ch)
@@ -91,8 +104,31 @@ def position_results(results: dict[str, Any]) -> dict[str, Any]:
     return position
 
 
-def variant_rows(results: dict[str, Any]) -> list[dict[str, Any]]:
-    """One row per paper-literal option (first the default, then the C9 reference)."""
+def _c9_linear(res: Any, controller: Any) -> float | None:
+    """Growth rate of the linear sampled yaw loop of the C9 run at its first sample (X shape):
+    plant gain ``[J^-1]_zz`` from the logged inertia, model gain the logged yaw ``b``."""
+    if len(res.t) == 0:
+        return None
+    b_plant = float(np.linalg.inv(np.asarray(res["inertia"][0]))[2, 2])
+    b_model = float(np.asarray(res["b"])[0, 2])
+    kw: dict[str, Any] = {"dt": float(np.median(np.diff(res.t)))}
+    if controller is not None:
+        obs = controller.observer
+        kw |= {
+            "kp": controller.kp,
+            "kd": controller.kd,
+            "extended_states": obs.extended_states,
+            "bandwidth": obs.bandwidth,
+        }
+    return linear_yaw_growth(b_plant, b_model, **kw)
+
+
+def variant_rows(results: dict[str, Any], controller: Any = None) -> list[dict[str, Any]]:
+    """One row per paper-literal option (first the default, then the C9 reference).
+
+    ``controller``: the base scenario's :class:`~morphquad.sim.ControllerConfig` (gains of the
+    linear yaw loop of C9; default kp = 100, kd = 20, GPI m = 4, w0 = 50).
+    """
     variants = _variants()
     base_res = results[f"{VARIANT_BASE} GPI"]
     base_row = _variant_metrics(base_res, _active_channels(base_res))
@@ -125,12 +161,26 @@ def variant_rows(results: dict[str, Any]) -> list[dict[str, Any]]:
             kres = results[KICK_LABEL]
             krow = _variant_metrics(kres, _active_channels(base_res))
             entry["change"] += f", {YAW_KICK_DEG:g} deg initial yaw error"
-            entry["yaw_growth_rate_1_s"] = _yaw_growth(res)
-            entry["default_yaw_growth_rate_1_s"] = _yaw_growth(kres)
+            fit = yaw_growth_fit(res)
+            # the default run decays over the same window (it never saturates)
+            kfit = yaw_growth_fit(kres, fit["fit_to_s"] if fit["saturation_s"] else None)
+            lin = _c9_linear(res, controller)
+            entry["yaw_growth"] = fit
+            entry["yaw_growth_rate_1_s"] = fit["rate_1_s"]
+            entry["default_yaw_growth_rate_1_s"] = kfit["rate_1_s"]
+            entry["linear_yaw_growth_rate_1_s"] = lin
+            sat = fit["saturation_s"]
             entry["key"] += (
-                f"; yaw error growth rate {_fmt(entry['yaw_growth_rate_1_s'], '1/s')} (default "
-                f"with the same initial yaw: peak {_fmt(krow['yaw_peak_error_deg'], 'deg')}, rate "
-                f"{_fmt(_yaw_growth(kres), '1/s')})"
+                f"; yaw error grows at {_fmt(fit['rate_1_s'], '1/s')} (exponential fit of its "
+                f"envelope over {_fmt(fit['fit_from_s'], 's')} to {_fmt(fit['fit_to_s'], 's')}, "
+                + (
+                    f"before the first rotor saturation at {_fmt(sat, 's')}"
+                    if sat is not None
+                    else "no rotor saturates"
+                )
+                + f"; linear sampled yaw loop {_fmt(lin, '1/s')}); default with the same initial "
+                f"yaw: peak {_fmt(krow['yaw_peak_error_deg'], 'deg')}, rate "
+                f"{_fmt(kfit['rate_1_s'], '1/s')}"
             )
             vrows.insert(
                 1,
@@ -246,34 +296,71 @@ def claim_verdicts(est: dict, pos: dict, steps: dict, noise: dict) -> list[dict[
             "checks": {"more_accurate": acc, "smaller_lag": fast, "faster_step_rise": rise_fast},
         }
     )
-    # (2) internal estimation delay <= 0.2 s
+    # (2) internal estimation delay <= 0.2 s: on the total (Fig. 4 as plotted) and on the
+    # internal part alone during the morph (the total is dominated by the external square waves)
     lags = {ch: m["gpi"]["lag_s"] for ch, m in est["internal"].items()}
-    ok = all(v is not None and v <= 0.2 for v in lags.values())
+    part = {
+        ch: m
+        for ch, m in est.get("internal_part", {}).items()
+        if ch not in ("window_s", "scored_from_s")
+    }
+    int_lags = {ch: m["gpi"]["lag_s"] for ch, m in part.items()}
+    all_lags = [*lags.values(), *int_lags.values()]
+    ok = all(v is not None and v <= 0.2 for v in all_lags)
+    measured = "; ".join(
+        f"{ch}: GPI lag {_fmt(v, 's')} (ESO {_fmt(est['internal'][ch]['eso']['lag_s'], 's')})"
+        for ch, v in lags.items()
+    )
+    if part:
+        win = est["internal_part"]["window_s"]
+        measured += (
+            f"; internal part only (f_true, during the morph {win[0]:.3g}-{win[1]:.3g} s): "
+            + "; ".join(
+                f"{ch}: GPI lag {_fmt(m['gpi']['lag_s'], 's')} (ESO {_fmt(m['eso']['lag_s'], 's')})"
+                for ch, m in part.items()
+            )
+        )
     claims.append(
         {
             "id": "internal_delay_le_0.2s",
             "claim": CLAIMS["internal_delay_le_0.2s"],
             "verdict": "holds" if ok else "fails",
-            "measured": "; ".join(
-                f"{ch}: GPI lag {_fmt(v, 's')} (ESO {_fmt(est['internal'][ch]['eso']['lag_s'], 's')})"
-                for ch, v in lags.items()
-            ),
+            "measured": measured,
             "conditions": [],
             "checks": {
-                "max_gpi_lag_s": max((v for v in lags.values() if v is not None), default=None)
+                "max_gpi_lag_s": max((v for v in lags.values() if v is not None), default=None),
+                "max_gpi_internal_part_lag_s": max(
+                    (v for v in int_lags.values() if v is not None), default=None
+                ),
             },
         }
     )
     # (3) PD+GPI without oscillation after 3 s, PD oscillates, all cases
-    per_case, conds = {}, []
+    per_case, conds, margins = {}, [], []
     for case, m in pos.items():
         g, p = m["pd_gpi"], m["pd"]
         g_osc, p_osc = g.get("oscillation_after_3s"), p.get("oscillation_after_3s")
         g_ok = g["status"] == "SUCCESS" and g_osc is not None and g_osc < OSC_LIMIT
+        ratio = p_osc / g_osc if p_osc is not None and g_osc else None
         ratio_ok = p["status"] != "SUCCESS" or (
-            p_osc is not None and g_osc is not None and p_osc > 10 * g_osc and p_osc >= OSC_LIMIT
+            ratio is not None and ratio > OSC_RATIO and p_osc >= OSC_LIMIT
         )
-        per_case[case] = {"pd_gpi_steady": g_ok, "pd_oscillates": ratio_ok}
+        margin = ratio / OSC_RATIO - 1.0 if ratio is not None else None
+        per_case[case] = {
+            "pd_gpi_steady": g_ok,
+            "pd_oscillates": ratio_ok,
+            "ratio": ratio,
+            "ratio_margin": margin,
+            "thin_margin": margin is not None and 0.0 < margin < THIN_MARGIN,
+        }
+        if p["status"] == "SUCCESS" and margin is not None and margin < THIN_MARGIN:
+            verb = "passes" if margin > 0 else "fails"
+            margins.append(
+                f"{case}: PD's amplitude is {ratio:.1f}x PD+GPI's against the {OSC_RATIO:g}x "
+                f"criterion: {verb} by {100 * abs(margin):.0f} %, a thin margin (a PD+GPI amplitude "
+                f"{100 * abs(margin):.0f} % {'larger' if margin > 0 else 'smaller'} would "
+                f"{'fail' if margin > 0 else 'pass'} it)"
+            )
         if ratio_ok and not g_ok and g_osc is not None:
             conds.append(
                 f"{case}: PD+GPI still moves by {_fmt(g_osc, 'm')} (half peak-to-peak, peak error "
@@ -281,8 +368,9 @@ def claim_verdicts(est: dict, pos: dict, steps: dict, noise: dict) -> list[dict[
                 f"{_fmt(m.get('largest_step_m'), 'm')}, above the {OSC_LIMIT} m limit: the tail of "
                 "the outer PD position loop (gains 4 and 4 leave (1 + 2t) e^(-2t) = 1.7 % of a step "
                 f"at 3 s), not a disturbance oscillation; PD's is {_fmt(p_osc, 'm')}, "
-                f"{p_osc / g_osc:.0f}x larger"
+                f"{p_osc / g_osc:.1f}x larger"
             )
+    conds += margins
     all_ratio = all(v["pd_oscillates"] for v in per_case.values())
     all_steady = all(v["pd_gpi_steady"] for v in per_case.values())
     verdict = (
@@ -297,12 +385,17 @@ def claim_verdicts(est: dict, pos: dict, steps: dict, noise: dict) -> list[dict[
                 f"{case}: oscillation amplitude after 3 s PD+GPI "
                 f"{_fmt(m['pd_gpi'].get('oscillation_after_3s'), 'm')} vs PD "
                 f"{_fmt(m['pd'].get('oscillation_after_3s'), 'm')}"
+                + (
+                    f" ({per_case[case]['ratio']:.1f}x)"
+                    if per_case[case]["ratio"] is not None
+                    else ""
+                )
                 for case, m in pos.items()
             ),
             "conditions": [
                 f"'without oscillation' read as a half peak-to-peak error below {OSC_LIMIT} m from "
                 "3 s after each set-point change; 'PD oscillates' as one above that and more than "
-                "10x PD+GPI's",
+                f"{OSC_RATIO:g}x PD+GPI's",
                 *conds,
             ],
             "checks": per_case,
