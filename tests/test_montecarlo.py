@@ -6,6 +6,7 @@ Durations are short (0.3-0.5 s) because each distinct batch shape is one compila
 from __future__ import annotations
 
 import json
+import re
 
 import numpy as np
 import pytest
@@ -164,7 +165,8 @@ def test_summary_statistics_known_values():
         "b": np.array([1, 1, np.nan, 1, 1, 1.0]),
     }
     s = summary_statistics(metrics, status, thresholds={"a": 4.5})
-    assert s["_all"] == {"runs": 6.0, "failed": 1.0, "failure_rate": 1 / 6}
+    # no INVALID_PARAMETERS run here: every run was simulated
+    assert s["_all"] == {"runs": 6.0, "invalid": 0.0, "failed": 1.0, "failure_rate": 1 / 6}
     a = s["a"]
     assert a["mean"] == 3.0 and a["p50"] == 3.0 and a["min"] == 1.0 and a["max"] == 5.0
     assert a["p5"] == pytest.approx(1.2) and a["p95"] == pytest.approx(4.8)  # linear interpolation
@@ -182,9 +184,6 @@ def test_summary_statistics_known_values():
         ({"airframe.body_mass": "normal:1"}, "normal with 2"),
         ({"airframe.body_mass": "normal:1,-2"}, "standard deviation"),
         ({"airframe.body_mass": "uniform:2,1"}, "LO <= HI"),
-        ({"plant.gravity": "normal:9.8,0.1"}, "a path starting"),
-        ({"controller.kp": "normal:1,1"}, "bandwidth"),
-        ({"initial.attitude": "normal:0,1"}, "initial"),
         (["airframe.body_mass"], "PATH=DIST"),
     ],
 )
@@ -193,8 +192,26 @@ def test_bad_vary_specs(spec, match):
         parse_vary(spec)
 
 
+@pytest.mark.parametrize(
+    ("path", "close"),
+    [
+        ("plant.gravity", None),
+        ("controller.kp", None),
+        ("initial.attitude", "initial.vel_w"),  # difflib.get_close_matches over the registry
+    ],
+)
+def test_paths_resolved_against_the_scenario(path, close):
+    # paths are checked against the scenario's registry (list_vary_paths), not at parse time
+    parse_vary({path: "normal:0,1"})
+    hint = rf".*did you mean '{re.escape(close)}'" if close else ""
+    with pytest.raises(
+        ConfigError, match=rf"^vary: got '{re.escape(path)}'.*path of this scenario{hint}"
+    ):
+        scenario_for_run(SCENARIO, 0, vary={path: "normal:0,1"})
+
+
 def test_bad_paths_and_sizes():
-    with pytest.raises(ConfigError, match="existing numeric parameter"):
+    with pytest.raises(ConfigError, match="a parameter path of this scenario"):
         scenario_for_run(SCENARIO, 0, vary={"airframe.no_such_field": "normal:0,1"})
     with pytest.raises(ConfigError, match="scale_normal or scale_uniform"):
         scenario_for_run(SCENARIO, 0, vary={"airframe.body_inertia": "normal:0,1"})

@@ -171,10 +171,12 @@ def _chunk_inputs(
 
     An invalid run's leaves hold the nominal values (the run is not simulated with its draw).
     """
-    draws = _draw_runs(plan, seed, indices) if plan.specs else []
-    seeds = np.array([run_seed(seed, int(i)) for i in indices], np.uint32)
+    draws = _draw_runs(plan, seed, [int(i) for i in indices]) if plan.specs else []
+    seeds: np.ndarray = np.array([run_seed(seed, int(i)) for i in indices], np.uint32)
     params = {s.path: d for s, d in zip(plan.specs, draws, strict=True)}
-    errors = validate_draws(scenario, plan.specs, draws) if plan.specs else [None] * len(indices)
+    errors: list[ConfigError | None] = [None] * len(indices)
+    if plan.specs:
+        errors = validate_draws(scenario, plan.specs, draws)
     bad = np.array([e is not None for e in errors], bool)
     leaves: list[np.ndarray] = []
     for k, (s, p) in enumerate(zip(plan.specs, plan.params, strict=True)):

@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import dataclasses
 import difflib
+import functools
 import re
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from typing import Any
@@ -443,7 +444,9 @@ def validate_draws(
                 v = values[k]
                 ok = rule.mask(v, 1)
                 _fail(
-                    errors, ok, lambda j, k=k, v=v, r=rule: _err(plan, k, v[j], r.expected, r.fix)
+                    errors,
+                    ok,
+                    functools.partial(_err_at, plan, k, v, rule.expected, rule.fix),
                 )
             if root == "noise":
                 _check_module_draws(scenario, plan, root, ks, values, errors)
@@ -463,6 +466,20 @@ def validate_draws(
 
 def _err(plan: _Plan, k: int, value: Any, expected: str, fix: str | None) -> ConfigError:
     return ConfigError(plan.specs[k].path, val._shown(np.asarray(value)), expected, fix)
+
+
+def _err_at(
+    plan: _Plan, k: int, values: np.ndarray, expected: str, fix: str | None, j: int
+) -> ConfigError:
+    return _err(plan, k, values[j], expected, fix)
+
+
+def _labelled_err(label: str, values: Any, expected: str, fix: str | None, j: int) -> ConfigError:
+    return ConfigError(label, val._shown(np.asarray(values)[j]), expected, fix)
+
+
+def _run_value(values: Sequence[np.ndarray], j: int, k: int) -> Any:
+    return values[k][j]
 
 
 def _check_airframe_draws(
@@ -496,9 +513,7 @@ def _check_airframe_draws(
         _fail(
             errors,
             ok,
-            lambda j, lb=label, x=value, e=expected, f=fix: ConfigError(
-                lb, val._shown(np.asarray(x)[j]), e, f
-            ),
+            functools.partial(_labelled_err, label, value, expected, fix),
         )
     if any(name in val.GEOMETRY_FIELDS for name in drawn):
         for j in range(n):
@@ -576,7 +591,7 @@ def _check_module_draws(
         if errors[j] is not None:
             continue
         try:
-            build(lambda k, j=j: values[k][j])
+            build(functools.partial(_run_value, values, j))
         except ConfigError as err:
             paths = ", ".join(plan.specs[k].path for k in ks)
             errors[j] = ConfigError(paths, err.value, err.expected, err.fix)
