@@ -211,3 +211,14 @@ def test_library_refusals_name_seed_vary_and_version(first, monkeypatch):
         run_study(sc, 4, out, **kw)
     with pytest.raises(TypeError, match="load_scenario"):
         run_study("paper-external", 4, out, **kw)  # type: ignore[arg-type]
+
+
+def test_unreadable_manifest_is_refused_not_reused(first, tmp_path, capsys):
+    tmp, ref = first
+    out = tmp_path / "mcM"
+    out.mkdir()
+    (out / "manifest.json").write_text('{"format": "morphq')  # truncated by a crash
+    assert _study(tmp, SHORT, out) == 2
+    err = capsys.readouterr().err
+    assert "manifest.json (unreadable" in err and "--overwrite" in err
+    assert (out / "manifest.json").read_text() == '{"format": "morphq'

@@ -204,18 +204,27 @@ def load_result(path: str | Path) -> SimResult:
     path = Path(path)
     if not path.is_file():
         raise ConfigError("path", str(path), "an existing .nc file written by SimResult.save")
-    with xr.open_dataset(path) as ds:
-        data = {}
-        for name in ds.data_vars:
-            arr = ds[name].values
-            if ds[name].attrs.get("flag") == "bool":
-                arr = arr.astype(bool)
-            data[str(name)] = arr
-        t = ds["time"].values
-        status = ExitStatus[ds.attrs["status"]]
-        meta = json.loads(ds.attrs.get("meta", "{}"))
-        scenario = ds.attrs.get("scenario", "custom")
-        detail = str(ds.attrs.get("status_detail", ""))
+    try:
+        with xr.open_dataset(path) as ds:
+            data = {}
+            for name in ds.data_vars:
+                arr = ds[name].values
+                if ds[name].attrs.get("flag") == "bool":
+                    arr = arr.astype(bool)
+                data[str(name)] = arr
+            t = ds["time"].values
+            status = ExitStatus[ds.attrs["status"]]
+            meta = json.loads(ds.attrs.get("meta", "{}"))
+            scenario = ds.attrs.get("scenario", "custom")
+            detail = str(ds.attrs.get("status_detail", ""))
+    except (OSError, ValueError, KeyError, RuntimeError) as err:
+        raise ConfigError(
+            "path",
+            str(path),
+            "a readable .nc file written by SimResult.save",
+            f"it cannot be read ({type(err).__name__}: {err}); is it truncated or from another "
+            "program? rerun to rewrite it",
+        ) from None
     return SimResult(
         t=t, data=data, status=status, scenario=scenario, meta=meta, status_detail=detail
     )

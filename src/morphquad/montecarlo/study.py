@@ -338,9 +338,9 @@ def run_study(
     if mpath.exists():
         try:
             old = json.loads(mpath.read_text())
-        except (OSError, ValueError):
-            old = {}
-        diff = _manifest_diff(old, manifest) if old.get("study") != study else []
+            diff = _manifest_diff(old, manifest) if old.get("study") != study else []
+        except (OSError, ValueError, AttributeError, TypeError):
+            old, diff = {}, ["manifest.json (unreadable: truncated or not a study manifest)"]
         if old.get("study") != study and not diff:
             diff = ["the study hash"]
         if diff and not overwrite:
