@@ -35,7 +35,7 @@ from .batch import (
     _scalarized,
     compute_chunk,
 )
-from .vary import _vary_dict, parse_vary, scenario_for_run
+from .vary import _vary_dict, parse_vary, resolve_vary
 
 __all__ = [
     "Executor",
@@ -314,9 +314,10 @@ def run_study(
     size, n_chunks = _chunk_layout(n_runs, chunk_size, True)
     _scalarized(scenario, int(n_runs), size, layout)  # checks ``layout``
     out = check_output_dir(out, "out")
-    # Every vary path is resolved and drawn once (run 0) before anything is written, so a typo
-    # or an unknown path leaves no manifest behind.
-    build_model(scenario_for_run(scenario, 0, int(seed), [s.text for s in specs]))
+    # Every vary path is resolved before anything is written, so a typo or an unknown path
+    # leaves no manifest behind (nor does any later failure before the first chunk is saved).
+    # An invalid draw is not checked here: it is a run's status (INVALID_PARAMETERS).
+    resolve_vary(scenario, [s.text for s in specs])
     manifest: dict[str, Any] = {
         "format": _FORMAT,
         "scenario": scenario_source or scenario.name,
