@@ -491,6 +491,26 @@ def test_bad_extended_states(m):
         GPIObserver(m)
 
 
+@pytest.mark.parametrize("m", [12, 18])
+def test_high_order_zoh_designs_decay(m):
+    # independent check: the error map (I - K C) Phi iterated 60 (m + 2) / (w0 dt) samples must
+    # have shrunk an initial error far below 1 (exact result for a stable design: the error
+    # decays like exp(-w0 t) times a polynomial of degree m + 1)
+    obs = GPIObserver(m, bandwidth=50.0, dt=1e-3)
+    phi, gain = np.asarray(obs._phi), np.asarray(obs._gain)
+    a = phi - np.outer(gain, phi[0])
+    steps = int(60 * (m + 2) / (50.0 * 1e-3))
+    assert np.max(np.abs(np.linalg.matrix_power(a, steps))) < 1e-100
+
+
+@pytest.mark.parametrize("m", [20, 40])
+def test_too_high_an_order_is_refused(m):
+    # from m = 20 on, the float64 ZOH design's error grows (n = m + 2 >= 22: 22! > 2^63 too,
+    # which used to crash the design with a numpy casting error)
+    with pytest.raises(ObserverDesignError, match=r"extended_states: .*use extended_states <= 18"):
+        GPIObserver(m, bandwidth=50.0, dt=1e-3)
+
+
 @pytest.mark.parametrize("name", ["bandwidth", "dt"])
 @pytest.mark.parametrize("value", [0.0, -1.0, float("nan"), float("inf")])
 def test_non_positive_bandwidth_and_dt(name, value):

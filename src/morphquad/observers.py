@@ -168,7 +168,8 @@ def _zoh_design(
     """Scaled ``Phi``, ``Gamma`` and current-observer gain ``K`` placing ``eig((I - K C) Phi)``."""
     idx = np.arange(n)
     k = idx[None, :] - idx[:, None]
-    fact = np.array([math.factorial(max(int(j), 0)) for j in k.ravel()]).reshape(n, n)
+    # float: from n = 21 on, j! exceeds int64 and an integer array would be of dtype object
+    fact = np.array([float(math.factorial(max(int(j), 0))) for j in k.ravel()]).reshape(n, n)
     # Ackermann on the pair (Phi, C Phi) in dt-scaled coordinates X_i dt^i, where Phi has the entries
     # 1/(j-i)!: well conditioned for any dt. p(Phi) is the product of (Phi - q I) with 1 - q from expm1,
     # which avoids the cancellation of the expanded polynomial when the poles q sit close to 1.
@@ -310,6 +311,14 @@ class GPIObserver(AbstractObserver):
             phi, gam, k = _euler_design(n, scale, h, lam)
         else:
             phi, gam, k = _zoh_design(n, scale, h, poles)
+            stable_poles = bool(np.all(np.real(poles) < 0))  # else reported above
+            if stable_poles and not _error_decays(phi, k, n, float(np.min(-np.real(poles))) * h):
+                _unstable(
+                    f"extended_states: the exact (ZOH) design of order {n} (m = {m}) is not "
+                    "stable in float64 (its estimation error grows: the repeated pole cannot be "
+                    "placed this accurately); use extended_states <= 18",
+                    allow_unstable,
+                )
         self.extended_states, self.bandwidth, self.dt = m, w0, h
         self.discretization, self.scale, self.gains = discretization, float(scale), lam
         self.binomial = gains is None
@@ -383,6 +392,22 @@ class GPIObserver(AbstractObserver):
         return Estimate(
             x1=state[..., 0] + state[..., 1], x2=state[..., 2] * w, f=state[..., 3] * w**2
         )
+
+
+def _error_decays(phi: np.ndarray, gain: np.ndarray, n: int, decay_per_sample: float) -> bool:
+    """Whether the discrete estimation error ``e+ = (I - K C) Phi e`` decays.
+
+    Eigenvalues of a repeated pole of order ``n`` are computed only to ``eps^(1/n)``, so the test
+    is the error map itself raised to a power that a stable design has shrunk far below 1:
+    ``N = 60 n / (w0 dt)`` samples (the slowest pole's ``exp(-w0 dt N)`` is ``exp(-60 n)``;
+    the polynomial transient ``N^(n-1)/(n-1)!`` of a Jordan block stays far below that).
+    With ZOH the design decays for m <= 18 and its error grows from m = 19 or 20 on.
+    """
+    a = phi - np.outer(gain, phi[0])
+    steps = int(min(60 * n / max(decay_per_sample, 1e-12), 1e12))
+    with np.errstate(all="ignore"):
+        big = np.linalg.matrix_power(a, max(steps, 1))
+    return bool(np.all(np.isfinite(big)) and np.max(np.abs(big)) < 1.0)
 
 
 def _unstable(message: str, allow: bool) -> None:
