@@ -384,3 +384,10 @@ def test_valid_runs_unchanged_by_invalid_neighbours():
     assert np.all(mixed.status[~good] == ExitStatus.INVALID_PARAMETERS.code)
     for m in METRICS:  # the same computation lane by lane: bitwise equal
         np.testing.assert_array_equal(mixed.metrics[m][good], clean.metrics[m][good])
+
+
+@pytest.mark.parametrize("field", ["name", "description"])
+def test_scenario_text_fields_are_strings(field):
+    # a number where a name belongs is refused by the constructor, as the TOML reader refuses it
+    with pytest.raises(ConfigError, match=rf"{field}: got 3, expected a string"):
+        Scenario(**{field: 3})

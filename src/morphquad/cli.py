@@ -201,7 +201,11 @@ def build_parser() -> argparse.ArgumentParser:
         action="append",
         default=[],
         metavar="SPEC",
-        help="a parameter distribution, e.g. 'airframe.body_mass=normal:0.3,0.03'",
+        help="a parameter distribution, e.g. 'airframe.body_mass=normal:0.3,0.03' "
+        "(--list-paths lists the paths; a run whose draw fails a validator is INVALID_PARAMETERS)",
+    )
+    mc.add_argument(
+        "--list-paths", action="store_true", help="list the paths --vary accepts, then exit"
     )
     mc.add_argument("--seed", type=int, default=0, help="study seed (run i uses a hash of both)")
     mc.add_argument(
@@ -317,6 +321,12 @@ def main(argv: Sequence[str] | None = None) -> int:
 
             return int(reproduce_main(args))
         if args.command == "montecarlo":
+            if args.list_paths:
+                from .montecarlo import list_vary_paths
+                from .scenario import load_scenario
+
+                print("\n".join(list_vary_paths(load_scenario(args.scenario))))
+                return 0
             from .montecarlo import main as montecarlo_main
 
             return int(montecarlo_main(args))

@@ -399,6 +399,8 @@ class Scenario:
     description: str = ""
 
     def __post_init__(self) -> None:
+        v.check_str(self.name, "name")
+        v.check_str(self.description, "description")
         v.check_number(self.duration, "duration", v.POSITIVE, unit="s")
         v.check_number(self.dt, "dt", v.POSITIVE, unit="s")
         if not self.dt <= 0.05:

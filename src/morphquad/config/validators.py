@@ -46,6 +46,7 @@ __all__ = [
     "check_bool",
     "check_choice",
     "check_int",
+    "check_str",
     "choices",
     "is_tracer",
     "valid_mask",
@@ -192,6 +193,15 @@ def check_int(value: Any, field: str, minimum: int, source: str | None = None) -
     if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < minimum:
         raise ConfigError(field, value, f"an integer >= {minimum}", None, source)
     return int(value)
+
+
+def check_str(value: Any, field: str, source: str | None = None) -> str:
+    """A string."""
+    if not isinstance(value, str):
+        raise ConfigError(
+            field, value, "a string", f'write it in quotes, e.g. {field} = "text"', source
+        )
+    return value
 
 
 def check_bool(value: Any, field: str, source: str | None = None) -> bool:
