@@ -226,12 +226,8 @@ def run_doc(doc: str, tmp_path: Path, include_slow: bool) -> None:
 
 
 def _docs_with(slow: bool) -> list[str]:
-    out = []
-    for path in DOCS:
-        steps = doc_steps(path)
-        if any(s.slow == slow for s in steps) and (slow or any(not s.slow for s in steps)):
-            out.append(str(path.relative_to(ROOT)))
-    return out
+    """The docs with at least one fast (or slow) step."""
+    return [str(p.relative_to(ROOT)) for p in DOCS if any(s.slow == slow for s in doc_steps(p))]
 
 
 @pytest.mark.parametrize("doc", _docs_with(slow=False))
