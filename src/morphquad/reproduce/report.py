@@ -11,7 +11,15 @@ from typing import Any
 
 import numpy as np
 
-from .analysis import SETTLE_AFTER, SETTLE_BAND, T_FROM, _active_channels, _fmt
+from .analysis import (
+    SETTLE_AFTER,
+    SETTLE_BAND,
+    T_FROM,
+    _active_channels,
+    _fmt,
+    external_at_samples,
+    true_disturbance,
+)
 from .runs import (
     ASYM_YAW_STEP_DEG,
     QUICK_DURATION,
@@ -364,15 +372,16 @@ def write_figures(scen: dict[str, Any], results: dict[str, Any], out: Path) -> l
     )
     figs += plotting.plot_arm_angles(results["paper-morph GPI"], out, "fig3-arm-angles")
     r = internal
+    ext = external_at_samples(r)  # d_ext at the estimates' instants (analysis.true_disturbance)
     figs += plotting.plot_estimation(
-        r.t, r["f_true"], r["est_f"] - r["d_ext"], r["mon0_f"] - r["d_ext"], [0, 1], out,
+        r.t, r["f_true"], r["est_f"] - ext, r["mon0_f"] - ext, [0, 1], out,
         "fig4-internal",
         "Fig. 4: internal dynamic change f_true (estimates minus the known external d)",
         true_label="actual f_true", zoom=_zoom(r),
     )  # fmt: skip
     r = external
     figs += plotting.plot_estimation(
-        r.t, r["f_true"] + r["d_ext"], r["est_f"], r["mon0_f"], [0, 1], out, "fig5-external",
+        r.t, true_disturbance(r), r["est_f"], r["mon0_f"], [0, 1], out, "fig5-external",
         "Fig. 5: external disturbance estimation (actual = d_ext + f_true)",
         true_label="actual d_ext + f_true", zoom=_step_zoom(r, sq_ch),
     )  # fmt: skip
