@@ -146,6 +146,8 @@ def test_morph_after_the_run_and_too_fast_are_warned(tmp_path, capsys):
     assert cli.main(["check", str(late)]) == 0
     out = capsys.readouterr().out
     assert "warning: morph starts at t0 = 5 s" in out and "hold [45.0, 45.0, 45.0, 45.0]" in out
+    # the morph never reaches the servo within the run, so its speed is not a servo warning
+    assert "faster than the servo" not in out
     fast = tmp_path / "fast.toml"
     # 45 deg in 0.1 s = 450 deg/s, ten times the default servo_rate_max of pi/4 rad/s = 45 deg/s
     fast.write_text(
@@ -337,3 +339,17 @@ def test_truncated_result_file_is_named(tmp_path):
     bad.write_bytes(b"CDF\x01" + b"\x00" * 10)  # a netCDF header cut short
     with pytest.raises(mq.ConfigError, match="cannot be read.*truncated"):
         mq.load_result(bad)
+
+
+def test_a_negative_study_seed_is_refused_like_a_scenario_seed(tmp_path, capsys):
+    # the rule of a scenario file's `seed` (an integer >= 0) holds for the study seed too
+    short = tmp_path / "short.toml"
+    short.write_text(SHORT)
+    out = tmp_path / "mc"
+    assert (
+        cli.main(["montecarlo", str(short), "--runs", "2", "--seed", "-1", "--out", str(out)]) == 2
+    )
+    _one_line_error(capsys, "seed: got -1, expected an integer >= 0")
+    assert not out.exists()  # refused before anything was written
+    with pytest.raises(mq.ConfigError, match="seed: got -1"):
+        mq.simulate_batch(mq.load_scenario(short), 2, seed=-1)

@@ -399,12 +399,13 @@ def _error_decays(phi: np.ndarray, gain: np.ndarray, n: int, decay_per_sample: f
 
     Eigenvalues of a repeated pole of order ``n`` are computed only to ``eps^(1/n)``, so the test
     is the error map itself raised to a power that a stable design has shrunk far below 1:
-    ``N = 60 n / (w0 dt)`` samples (the slowest pole's ``exp(-w0 dt N)`` is ``exp(-60 n)``;
+    ``N = 60 n / min(w0 dt, 1)`` samples (the slowest pole's ``exp(-w0 dt N)`` is ``exp(-60 n)``;
     the polynomial transient ``N^(n-1)/(n-1)!`` of a Jordan block stays far below that).
     With ZOH the design decays for m <= 18 and its error grows from m = 19 or 20 on.
     """
     a = phi - np.outer(gain, phi[0])
-    steps = int(min(60 * n / max(decay_per_sample, 1e-12), 1e12))
+    # at least 60 n samples: with w0 dt >> 1 the error map is nearly nilpotent, not contracting
+    steps = int(min(60 * n / min(max(decay_per_sample, 1e-12), 1.0), 1e12))
     with np.errstate(all="ignore"):
         big = np.linalg.matrix_power(a, max(steps, 1))
     return bool(np.all(np.isfinite(big)) and np.max(np.abs(big)) < 1.0)

@@ -139,7 +139,8 @@ def morph_warnings(scenario: Any) -> list[str]:
     vmax = float(np.degrees(np.asarray(af.servo_rate_max, float)).max())
     tau = float(np.asarray(af.servo_time_constant, float).max())
     h = float(ts[1] - ts[0]) if len(ts) > 1 else float(scenario.dt)
-    asked = float(np.max(np.abs(np.diff(cmd, axis=0))) / h) if len(ts) > 1 else 0.0
+    # only what the run commands counts: a morph after the end never reaches the servo
+    asked = float(np.max(np.abs(np.diff(c_run, axis=0))) / h) if len(c_run) > 1 else 0.0
     if asked > vmax * (1 + 1e-6) and vmax > 0:
         clipped = np.clip(cmd, lo, hi)
         theta = clipped[0].copy()

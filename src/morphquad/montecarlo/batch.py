@@ -17,6 +17,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ..config.validators import check_int
 from ..errors import ConfigError, ExitStatus
 from ..frames import wrap_angle
 from ..scalarize import jit_with_barriers
@@ -206,9 +207,12 @@ def _chunk_inputs(
     return tuple(leaves), params, seeds, errors
 
 
-def _chunk_layout(n_runs: int, chunk_size: int | None, summary_only: bool) -> tuple[int, int]:
+def _chunk_layout(
+    n_runs: int, chunk_size: int | None, summary_only: bool, seed: int = 0
+) -> tuple[int, int]:
     if isinstance(n_runs, bool) or not isinstance(n_runs, int | np.integer) or n_runs < 1:
         raise ConfigError("n_runs", n_runs, "an integer >= 1")
+    check_int(seed, "seed", 0)  # the rule of a scenario file's seed
     if chunk_size is None:
         chunk_size = min(int(n_runs), 1024 if summary_only else 16)
     if (
@@ -262,6 +266,7 @@ def compute_chunk(
         ``{"index", "seed", "status", "step_end", "metrics", "params", "logs"}`` (numpy
         arrays with the run axis first; ``logs`` only when ``summary_only`` is False).
     """
+    check_int(seed, "seed", 0)
     plan = _plan(scenario, vary)
     start = int(chunk_index) * int(chunk_size)
     stop = min(start + int(chunk_size), int(n_runs))
@@ -522,7 +527,7 @@ def simulate_batch(
         :class:`BatchResult`; diverging runs carry their status, the others are unaffected.
     """
     specs = parse_vary(vary)
-    size, n_chunks = _chunk_layout(n_runs, chunk_size, summary_only)
+    size, n_chunks = _chunk_layout(n_runs, chunk_size, summary_only, seed)
     _scalarized(scenario, int(n_runs), size, layout)  # checks ``layout`` before any work
     chunks = [
         compute_chunk(

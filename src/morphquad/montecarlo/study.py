@@ -311,7 +311,7 @@ def run_study(
             f"{scenario!r}; load it first: run_study(morphquad.load_scenario(...), ...)"
         )
     specs = parse_vary(vary)
-    size, n_chunks = _chunk_layout(n_runs, chunk_size, True)
+    size, n_chunks = _chunk_layout(n_runs, chunk_size, True, seed)
     _scalarized(scenario, int(n_runs), size, layout)  # checks ``layout``
     out = check_output_dir(out, "out")
     # Every vary path is resolved before anything is written, so a typo or an unknown path
@@ -480,7 +480,10 @@ def _figures(result: BatchResult, out: Path) -> None:
 
 def _print_summary(summ: Mapping[str, Mapping[str, float]]) -> None:
     a = summ["_all"]
-    print(f"runs {int(a['runs'])}, failed {int(a['failed'])} ({100 * a['failure_rate']:.1f} %)")
+    print(
+        f"runs {int(a['runs'])}, invalid parameters {int(a.get('invalid', 0))} (not simulated), "
+        f"failed {int(a['failed'])} ({100 * a['failure_rate']:.1f} % of the simulated runs)"
+    )
     print(f"{'metric':<10}{'mean':>12}{'p5':>12}{'p50':>12}{'p95':>12}{'max':>12}{'fail %':>8}")
     for m in METRICS:
         s = summ[m]
