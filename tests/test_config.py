@@ -373,6 +373,7 @@ def test_batch_invalid_runs_counted_and_excluded():
     assert summ["pos_rmse"]["n"] == (~bad).sum()
 
 
+@pytest.mark.slow  # two batch compiles (~16 s on 2 cores)
 def test_valid_runs_unchanged_by_invalid_neighbours():
     n = 6
     kw = dict(summary_only=True, chunk_size=n)

@@ -16,6 +16,7 @@ SCENARIO = Scenario(name="mc-dask", duration=0.3)
 VARY = {"airframe.body_mass": "normal:0.3,0.03", "initial.pos_w[0]": "uniform:-0.2,0.2"}
 
 
+@pytest.mark.slow  # starts a local Dask cluster (~20 s)
 def test_local_cluster_equals_single_process(tmp_path):
     from distributed import Client
 

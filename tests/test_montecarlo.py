@@ -130,6 +130,7 @@ def test_resumed_study_equals_uninterrupted(tmp_path, batch_summary):
         run_study(SCENARIO, 7, tmp_path / "part", **{**kw, "seed": SEED + 1})
 
 
+@pytest.mark.slow  # batch compiles (~17 s on 2 cores)
 def test_diverging_run_does_not_spoil_the_others():
     vary = {"disturbance.roll.amplitude": "choice:0.0,3000.0"}
     res = simulate_batch(SCENARIO, 4, seed=3, vary=vary, chunk_size=4)
@@ -147,6 +148,7 @@ def test_diverging_run_does_not_spoil_the_others():
     assert summ["pos_rmse"]["n"] == np.sum(~bad)
 
 
+@pytest.mark.slow  # batch compiles (~17 s on 2 cores)
 def test_observer_bandwidth_varied():
     vary = {"controller.observer.bandwidth": "uniform:30,70"}
     res = simulate_batch(SCENARIO, 2, seed=1, vary=vary, chunk_size=2)

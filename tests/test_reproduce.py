@@ -70,6 +70,7 @@ def rep(tmp_path_factory: pytest.TempPathFactory) -> Report:
     return reproduce(tmp_path_factory.mktemp("reproduce"), progress=False, quick=True)
 
 
+@pytest.mark.slow  # shares the quick reproduction (~75 s on 2 cores)
 def test_every_figure_and_report_written(rep: Report) -> None:
     for stem in FIGURES:
         for ext in (".png", ".svg"):
@@ -86,6 +87,7 @@ def test_every_figure_and_report_written(rep: Report) -> None:
         assert c["verdict"] in md
 
 
+@pytest.mark.slow  # shares the quick reproduction (~75 s on 2 cores)
 def test_every_run_and_variant_ran(rep: Report) -> None:
     labels = [r["label"] for r in rep.runs]
     for name in ("morph", "internal", "external", "case1", "case2", "case3"):
@@ -100,6 +102,7 @@ def test_every_run_and_variant_ran(rep: Report) -> None:
     assert all(f"asym-fold {vid}" in labels for vid in ASYM_IDS)
 
 
+@pytest.mark.slow  # shares the quick reproduction (~75 s on 2 cores)
 def test_verdicts_agree_with_the_numbers(rep: Report) -> None:
     est = rep.estimation
     # (1) GPI vs ESO: verdict follows RMS error, lag and the step rise time
@@ -133,6 +136,7 @@ def test_verdicts_agree_with_the_numbers(rep: Report) -> None:
     assert all(ratio) and steady[0] and steady[1]
 
 
+@pytest.mark.slow  # shares the quick reproduction (~75 s on 2 cores)
 def test_paper_variants_measured(rep: Report) -> None:
     v = {row["id"]: row for row in rep.variants}
     # C1: refused by default, with the unstable root reported
@@ -142,6 +146,7 @@ def test_paper_variants_measured(rep: Report) -> None:
     assert v["C9"]["yaw_growth_rate_1_s"] > 0 > v["C9"]["default_yaw_growth_rate_1_s"]
 
 
+@pytest.mark.slow  # shares the quick reproduction (~75 s on 2 cores)
 def test_asymmetric_case_shows_the_options(rep: Report) -> None:
     data = json.loads((rep.out_dir / "report.json").read_text())
     rows = {row["id"]: row for row in data["asym_variants"]}
@@ -285,6 +290,7 @@ def test_yaw_growth_fit_recovers_an_exact_exponential() -> None:
 # The reported figures (quick run)
 
 
+@pytest.mark.slow  # shares the quick reproduction (~75 s on 2 cores)
 def test_report_states_version_and_configuration(rep: Report) -> None:
     import importlib.metadata
 
@@ -312,6 +318,7 @@ def test_report_states_version_and_configuration(rep: Report) -> None:
     assert all(f["sha256"] in md for f in cfg["scenario_files"].values())
 
 
+@pytest.mark.slow  # shares the quick reproduction (~75 s on 2 cores)
 def test_internal_part_lag(rep: Report) -> None:
     # Fig. 4's internal part (f_true) ramps with the arms during the morph. For a ramp the ESO's
     # error transfer function E(s) = s (s + 3 w0) / (s + w0)^3 leaves slope * 3/w0: a lag of
@@ -330,6 +337,7 @@ def test_internal_part_lag(rep: Report) -> None:
     assert c["checks"]["max_gpi_internal_part_lag_s"] <= 2e-3
 
 
+@pytest.mark.slow  # shares the quick reproduction (~75 s on 2 cores)
 def test_sine_estimation_at_consistent_times(rep: Report) -> None:
     sine = rep.estimation["sine"]
     assert sine["run"] == "paper-case2 GPI"
@@ -361,6 +369,7 @@ def test_sine_estimation_at_consistent_times(rep: Report) -> None:
     assert "consistent times" in md and "half a sample ahead" in md
 
 
+@pytest.mark.slow  # shares the quick reproduction (~75 s on 2 cores)
 def test_case3_margin_is_stated(rep: Report) -> None:
     c = rep.claim("pd_gpi_no_oscillation_3s")
     for case, m in rep.position.items():
