@@ -67,7 +67,7 @@ from .plant import (
     rk4_step,
 )
 from .references import AbstractReference, Setpoints
-from .scalarize import jit_with_barriers, scan_scalarized
+from .scalarize import jit_with_barriers
 
 __all__ = [
     "AbstractAccumulator",
@@ -112,9 +112,6 @@ class SimModel(eqx.Module):
     limits: DivergenceLimits = eqx.field(static=True)
     noisy: bool = eqx.field(static=True, default=True)
     """False when every sensor noise level is zero: no random numbers are drawn per sample."""
-    scalarized: bool = eqx.field(static=True, default=False)
-    """Run the time loop scalarised (:func:`morphquad.scalarize.scan_scalarized`): faster in
-    large vmapped batches, slower alone; :func:`~morphquad.montecarlo.simulate_batch` sets it."""
 
 
 def _has_noise(noise: SensorNoise) -> bool:
@@ -213,6 +210,8 @@ def run_model(
     model: SimModel,
     key: Array,
     reducer: Callable[[dict[str, Array]], Any] | AbstractAccumulator | None = None,
+    *,
+    scan: Callable[..., Any] = jax.lax.scan,
 ) -> tuple[dict[str, Array], Array, Array]:
     """Run a model; pure and jit/vmap-able.
 
@@ -223,13 +222,14 @@ def run_model(
             studies keep only what they need). An :class:`AbstractAccumulator` instead folds
             the samples of the live part of the run into its state inside the scan (constant
             memory); ``log`` is then its final state.
+        scan: the time loop, with :func:`jax.lax.scan`'s signature; the Monte-Carlo code
+            passes :func:`morphquad.scalarize.scan_scalarized` for large vmapped batches.
 
     Returns:
         ``(log, status, step_end)``: the per-sample log (arrays with leading time axis),
         the :class:`ExitStatus` code and the sample index where the run ended.
     """
     af, ctrl, dt = model.airframe, model.controller, model.dt
-    scan = scan_scalarized if model.scalarized else jax.lax.scan
     k_wind, k_noise = jax.random.split(key)
     wind_w = wind_series(model.wind, k_wind, dt, model.n_steps) if model.wind is not None else None
     theta0 = jnp.clip(model.morph(0.0), af.arm_min, af.arm_max)

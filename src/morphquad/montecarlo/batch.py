@@ -20,7 +20,7 @@ import numpy as np
 from ..config.validators import check_int
 from ..errors import ConfigError, ExitStatus
 from ..frames import wrap_angle
-from ..scalarize import jit_with_barriers
+from ..scalarize import jit_with_barriers, scan_scalarized
 from ..sim import AbstractAccumulator, Scenario, SimModel, build_model, run_model
 from .vary import (
     VaryLike,
@@ -143,14 +143,14 @@ def _run_batched(
     wheres = _wheres(plan, base)
     if any(p.root == "noise" for p in plan.params) and not base.noisy:
         base = dataclasses.replace(base, noisy=True)  # the study varies the sensor noise
-    if scalar:  # runs vectorised one scalar at a time (morphquad.scalarize)
-        base = dataclasses.replace(base, scalarized=True)
+    # runs vectorised one scalar at a time (morphquad.scalarize)
+    scan = scan_scalarized if scalar else jax.lax.scan
 
     def one(lv: tuple[jax.Array, ...], key: jax.Array) -> Any:
         model = base
         if wheres:
             model = eqx.tree_at(lambda m: tuple(w(m) for w in wheres), base, replace=lv)
-        return run_model(model, key, SummaryAccumulator() if summary else None)
+        return run_model(model, key, SummaryAccumulator() if summary else None, scan=scan)
 
     return jax.vmap(one)(leaves, keys)
 
