@@ -1,7 +1,9 @@
-"""Control allocation: effectiveness matrix, bounded allocation and saturation report.
+"""Control allocation: bounded allocation and saturation report.
 
-The wrench is ``F = [f, tau_x, tau_y, tau_z]``: total thrust ``f`` (N, along body -z) and the
-torques about the current CoG (N m, FRD body axes). ``F = M(theta) Omega`` with
+The effectiveness matrix is geometry and lives with the airframe
+(:func:`morphquad.airframe.effectiveness_matrix`, re-exported here). The wrench is
+``F = [f, tau_x, tau_y, tau_z]``: total thrust ``f`` (N, along body -z) and the torques about
+the current CoG (N m, FRD body axes). ``F = M(theta) Omega`` with
 ``Omega = [omega_1^2, ..., omega_4^2]`` ((rad/s)^2). Rows (NOTES.md C11):
 
 * thrust: ``c_t eta_i``;
@@ -22,28 +24,22 @@ import jax.numpy as jnp
 from jax import Array
 from jax.typing import ArrayLike
 
-from .airframe import Airframe, mass_properties, rotor_positions
+from .airframe import Airframe, effectiveness_matrix
+from .airframe import require_airframe as _check_airframe
 from .errors import AllocationError, ConfigError
+
+__all__ = [
+    "SINGULAR_TOL",
+    "AllocationResult",
+    "allocate",
+    "effectiveness_matrix",
+    "hover_speeds",
+    "normalized_determinant",
+]
 
 SINGULAR_TOL = 1e-6
 """Threshold on the normalised determinant (2 for a square X of span ``L``) below which the
 allocation matrix is reported singular."""
-
-_PAPER_SIGNS = jnp.array([[1.0, -1.0, -1.0, 1.0], [1.0, 1.0, -1.0, -1.0]])
-
-
-def _check_airframe(airframe: object, fn: str) -> None:
-    """A ``TypeError`` that says what to pass when ``airframe`` is not an :class:`Airframe`."""
-    if not isinstance(airframe, Airframe):
-        hint = (
-            f"morphquad.load_airframe({airframe!r})"
-            if isinstance(airframe, str)
-            else "morphquad.load_airframe(name_or_path)"
-        )
-        raise TypeError(
-            f"{fn}: airframe must be a morphquad.Airframe, got {type(airframe).__name__} "
-            f"{airframe!r}; pass {hint}"
-        )
 
 
 def _check_last_axis(x: Array, n: int, name: str, fn: str, what: str) -> None:
@@ -54,44 +50,6 @@ def _check_last_axis(x: Array, n: int, name: str, fn: str, what: str) -> None:
             f"shape (..., {n}): {what}",
             f"pass {n} values per case",
         )
-
-
-def effectiveness_matrix(
-    airframe: Airframe,
-    arm_angles: ArrayLike,
-    cog: ArrayLike | None = None,
-    rows: Literal["signed", "paper"] = "signed",
-) -> Array:
-    """Effectiveness matrix ``M`` mapping rotor speeds squared to the wrench about the CoG.
-
-    Args:
-        airframe: the vehicle.
-        arm_angles: ``theta_i`` (rad), shape (..., 4).
-        cog: CoG in the body frame (m), shape (..., 3); computed from the arm angles if omitted.
-        rows: ``"signed"`` (default, Eq. 13 signed coordinates) or ``"paper"`` (Eq. 12 unsigned
-            distances with a fixed sign pattern; wrong once a motor crosses an axis).
-
-    Returns:
-        ``M``, shape (..., 4, 4): rows thrust (N), tau_x, tau_y, tau_z (N m) per (rad/s)^2.
-    """
-    _check_airframe(airframe, "effectiveness_matrix")
-    if rows not in ("signed", "paper"):
-        raise ConfigError("rows", rows, "'signed' or 'paper'")
-    theta = jnp.asarray(arm_angles, dtype=airframe.body_mass.dtype)
-    _check_last_axis(theta, 4, "arm_angles", "effectiveness_matrix", "one angle (rad) per arm")
-    if cog is None:
-        cog = mass_properties(airframe, theta).cog
-    r = rotor_positions(airframe, theta) - jnp.asarray(cog)[..., None, :]
-    kt = airframe.thrust_coefficient * airframe.thrust_efficiency
-    kt = jnp.broadcast_to(kt, r.shape[:-1])
-    if rows == "paper":
-        tx = kt * _PAPER_SIGNS[0] * jnp.abs(r[..., 1])
-        ty = kt * _PAPER_SIGNS[1] * jnp.abs(r[..., 0])
-    else:
-        tx = -kt * r[..., 1]
-        ty = kt * r[..., 0]
-    tz = jnp.broadcast_to(airframe.torque_coefficient * airframe.yaw_sign, kt.shape)
-    return jnp.stack([kt, tx, ty, tz], -2)
 
 
 def normalized_determinant(airframe: Airframe, matrix: ArrayLike) -> Array:

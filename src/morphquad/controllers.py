@@ -22,11 +22,13 @@ import jax
 import jax.numpy as jnp
 from jax import Array
 
-from .airframe import Airframe, mass_properties
-from .allocation import AllocationResult, allocate, effectiveness_matrix
+from .airframe import Airframe, effectiveness_matrix, mass_properties
+from .allocation import AllocationResult, allocate
 from .frames import wrap_angle
 from .observers import AbstractObserver, Estimate
 from .plant import GRAVITY
+from .types import Measurement as Measurement
+from .types import Reference as Reference
 
 
 class ChannelRef(eqx.Module):
@@ -220,31 +222,6 @@ def limit_tilt(
 
 # --------------------------------------------------------------------------------------------
 # The cascade
-
-
-class Measurement(eqx.Module):
-    """What the controller measures at one sample.
-
-    Attributes:
-        pos_w: position (m), NED. vel_w: velocity (m/s), NED.
-        euler: roll, pitch, yaw (rad). euler_rate: their rates (rad/s).
-        arm_angle: arm angles (rad) from the servo encoders.
-    """
-
-    pos_w: Array
-    vel_w: Array
-    euler: Array
-    euler_rate: Array
-    arm_angle: Array
-
-
-class Reference(eqx.Module):
-    """Set points at one sample: position, velocity, acceleration (NED, SI) and yaw (rad)."""
-
-    pos_w: Array
-    vel_w: Array
-    acc_w: Array
-    yaw: Array
 
 
 class CascadeState(eqx.Module):

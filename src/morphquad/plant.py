@@ -37,8 +37,13 @@ import jax.numpy as jnp
 from jax import Array
 
 from .actuators import rotor_speed_derivative
-from .airframe import Airframe, MassProperties, internal_angular_momentum, mass_properties
-from .allocation import effectiveness_matrix
+from .airframe import (
+    Airframe,
+    MassProperties,
+    effectiveness_matrix,
+    internal_angular_momentum,
+    mass_properties,
+)
 from .frames import (
     euler_rate_matrix_inv_from_quat,
     quat_derivative,

@@ -1,6 +1,6 @@
 """Position and yaw references: set points, smooth waypoints, circles.
 
-A reference maps time ``t`` (s) to a :class:`~morphquad.controllers.Reference`: position,
+A reference maps time ``t`` (s) to a :class:`~morphquad.types.Reference`: position,
 velocity and acceleration in the NED world frame (m, m/s, m/s^2) and a yaw set point (rad).
 """
 
@@ -15,8 +15,8 @@ import numpy as np
 from jax import Array
 from jax.typing import ArrayLike
 
-from .controllers import Reference
 from .errors import ConfigError
+from .types import Reference
 
 
 class AbstractReference(eqx.Module):

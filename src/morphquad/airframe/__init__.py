@@ -26,12 +26,15 @@ Layout of the package:
   constants ``HEADING0`` / ``HINGE_SIGNS``;
 - :mod:`morphquad.airframe.geometry`: arm directions, rotor and arm CoG positions,
   :func:`mass_properties`, :func:`inertia_rate` and :func:`internal_angular_momentum`;
+- :mod:`morphquad.airframe.effectiveness`: :func:`effectiveness_matrix` (rotor speeds squared
+  to the wrench about the CoG);
 - :mod:`morphquad.airframe.presets`: the TOML schema, :func:`load_airframe`,
   :func:`airframe_from_dict` (validation and reachable-shape checks) and :func:`list_airframes`.
 """
 
 from __future__ import annotations
 
+from .effectiveness import effectiveness_matrix
 from .geometry import (
     MassProperties,
     arm_cog_positions,
@@ -41,7 +44,7 @@ from .geometry import (
     mass_properties,
     rotor_positions,
 )
-from .model import HEADING0, HINGE_SIGNS, Airframe
+from .model import HEADING0, HINGE_SIGNS, Airframe, require_airframe
 from .presets import airframe_from_dict, list_airframes, load_airframe
 
 __all__ = [
@@ -52,10 +55,12 @@ __all__ = [
     "airframe_from_dict",
     "arm_cog_positions",
     "arm_directions",
+    "effectiveness_matrix",
     "inertia_rate",
     "internal_angular_momentum",
     "list_airframes",
     "load_airframe",
     "mass_properties",
+    "require_airframe",
     "rotor_positions",
 ]

@@ -18,7 +18,7 @@ from jax import Array
 from ..config.validators import AIRFRAME_FIELDS, check_airframe, check_choice, is_tracer
 from ..errors import unknown_key_error
 
-__all__ = ["HEADING0", "HINGE_SIGNS", "Airframe"]
+__all__ = ["HEADING0", "HINGE_SIGNS", "Airframe", "require_airframe"]
 
 HEADING0 = np.array([0.0, np.pi / 2, np.pi, -np.pi / 2])
 """Arm heading (rad, about body z) of arm ``i`` at ``theta_i = 0``; heading = HEADING0 - theta."""
@@ -135,3 +135,21 @@ def _check_options(options: dict[str, Any]) -> None:
     for key, literal in _OPTIONS.items():
         if key in options:
             check_choice(options[key], key, literal)
+
+
+def require_airframe(airframe: object, fn: str) -> None:
+    """A ``TypeError`` that says what to pass when ``airframe`` is not an :class:`Airframe`.
+
+    Args:
+        airframe: what the caller received. fn: the function's name, for the message.
+    """
+    if not isinstance(airframe, Airframe):
+        hint = (
+            f"morphquad.load_airframe({airframe!r})"
+            if isinstance(airframe, str)
+            else "morphquad.load_airframe(name_or_path)"
+        )
+        raise TypeError(
+            f"{fn}: airframe must be a morphquad.Airframe, got {type(airframe).__name__} "
+            f"{airframe!r}; pass {hint}"
+        )

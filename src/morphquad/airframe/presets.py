@@ -287,10 +287,10 @@ def airframe_from_dict(data: dict[str, Any], source: str | None = None) -> Airfr
     except ConfigError as exc:
         key = {"inertia_model": "inertia"}.get(exc.field, exc.field)
         raise ConfigError(f"model.{key}", exc.value, exc.expected, None, source) from None
-    f64 = jnp.float64
 
     def to_jax(x: Any) -> Array:
-        return jnp.asarray(np.asarray(x, dtype=float), dtype=f64)
+        # JAX's default float: float64 with jax_enable_x64, else float32 (no warning)
+        return jnp.asarray(np.asarray(x, dtype=float), dtype=float)
 
     names = {k: toml for k, (toml, _, _) in AIRFRAME_FIELDS.items()}
     names.update(
