@@ -16,7 +16,6 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-import morphquad  # noqa: F401  (enables float64)
 from morphquad.controllers import AbstractChannelController, ChannelRef
 from morphquad.disturbances import ChannelDisturbance, Step
 from morphquad.frames import wrap_angle
@@ -80,4 +79,5 @@ def main(duration: float = 3.0) -> dict[str, float]:
 
 
 if __name__ == "__main__":
+    jax.config.update("jax_enable_x64", True)  # float64, the reference accuracy: before any array
     main()

@@ -18,7 +18,6 @@ import numpy as np
 import scipy.linalg
 import scipy.signal
 
-import morphquad  # noqa: F401  (enables float64)
 from morphquad.disturbances import ChannelDisturbance, Sine
 from morphquad.observers import AbstractObserver, Estimate
 from morphquad.sim import ControllerConfig, ObserverConfig, Scenario, simulate
@@ -81,4 +80,5 @@ def main(duration: float = 3.0) -> dict[str, float]:
 
 
 if __name__ == "__main__":
+    jax.config.update("jax_enable_x64", True)  # float64, the reference accuracy: before any array
     main()

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import numpy as np
 
-import morphquad  # noqa: F401  (enables float64)
 from morphquad.disturbances import ChannelDisturbance, Sine
 from morphquad.morphing import LinearRamp
 from morphquad.sim import ControllerConfig, ObserverConfig, Scenario, simulate
@@ -52,4 +51,7 @@ def main(duration: float = 3.0) -> dict[str, dict[str, float]]:
 
 
 if __name__ == "__main__":
+    import jax
+
+    jax.config.update("jax_enable_x64", True)  # float64, the reference accuracy: before any array
     main()

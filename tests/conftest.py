@@ -4,11 +4,16 @@ from __future__ import annotations
 
 import os
 
+import jax
 import numpy as np
 import pytest
 from hypothesis import settings
 
-import morphquad as mq  # noqa: F401  (enables float64 before any array is built)
+# The suite checks the reference accuracy: float64, chosen before any array is built (the
+# library leaves JAX's configuration to its user; tests/test_architecture.py runs float32).
+jax.config.update("jax_enable_x64", True)
+
+import morphquad as mq  # noqa: E402
 
 # The command line turns on a persistent compilation cache in the user's home; the suite stays
 # hermetic (tests/test_cli_cache.py checks the cache itself in a temporary folder).

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 import scipy.signal
 
-import morphquad  # noqa: F401  (enables float64)
+import morphquad  # noqa: F401  (float64: tests/conftest.py)
 from morphquad import metrics as mt
 
 T_END = 10.0

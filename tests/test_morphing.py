@@ -5,7 +5,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-import morphquad  # noqa: F401  (enables float64)
+import morphquad  # noqa: F401  (float64: tests/conftest.py)
 from morphquad.errors import ConfigError
 from morphquad.morphing import (
     Hold,

@@ -206,7 +206,7 @@ def test_library_refusals_name_seed_vary_and_version(first, monkeypatch):
         run_study(sc, 4, out, vary={"airframe.body_mass": "normal:0.3,0.01"}, **kw)
     with pytest.raises(ConfigError, match="layout"):
         run_study(sc, 4, out, layout="array", **kw)
-    monkeypatch.setattr(morphquad, "__version__", "9.9.9")
+    monkeypatch.setattr(morphquad.version, "__version__", "9.9.9")
     with pytest.raises(ConfigError, match="morphquad_version"):
         run_study(sc, 4, out, **kw)
     with pytest.raises(TypeError, match="load_scenario"):

@@ -1,16 +1,18 @@
 """morphquad: simulation, disturbance observers and ADRC for morphing quadrotors.
 
-Importing morphquad enables JAX float64 (``jax_enable_x64``): the reference accuracy of the
-library is float64; float32 is available by passing float32 arrays (see docs/decisions.md).
+Importing morphquad leaves JAX's configuration alone. The reference accuracy is float64; ask for
+it with one line, before building any array::
+
+    import jax
+    jax.config.update("jax_enable_x64", True)
+
+Without it JAX computes in float32, which works for large batches (the GPI observer's states are
+scaled for it). The ``morphquad`` command line turns float64 on itself (see docs/decisions.md).
 """
 
 from __future__ import annotations
 
-import jax
-
-jax.config.update("jax_enable_x64", True)
-
-from .airframe import (  # noqa: E402
+from .airframe import (
     Airframe,
     MassProperties,
     airframe_from_dict,
@@ -21,39 +23,38 @@ from .airframe import (  # noqa: E402
     mass_properties,
     rotor_positions,
 )
-from .allocation import (  # noqa: E402
+from .allocation import (
     AllocationResult,
     allocate,
     effectiveness_matrix,
     hover_speeds,
 )
-from .controllers import (  # noqa: E402
+from .controllers import (
     AbstractChannelController,
     ADRCChannel,
     CascadeController,
     PDChannel,
 )
-from .errors import (  # noqa: E402
+from .errors import (
     AllocationError,
     ConfigError,
     ExitStatus,
     MorphquadError,
     ObserverDesignError,
 )
-from .montecarlo import BatchResult, scenario_for_run, simulate_batch  # noqa: E402
-from .observers import (  # noqa: E402
+from .montecarlo import BatchResult, scenario_for_run, simulate_batch
+from .observers import (
     ESO,
     AbstractObserver,
     Estimate,
     GPIObserver,
     NonlinearESO,
 )
-from .plant import PlantInput, PlantOptions, PlantState, dynamics, rk4_step  # noqa: E402
-from .results import SimResult, load_result  # noqa: E402
-from .scenario import list_scenarios, load_scenario  # noqa: E402
-from .sim import ControllerConfig, ObserverConfig, Scenario, simulate  # noqa: E402
-
-__version__ = "0.1.0"
+from .plant import PlantInput, PlantOptions, PlantState, dynamics, rk4_step
+from .results import SimResult, load_result
+from .scenario import list_scenarios, load_scenario
+from .sim import ControllerConfig, ObserverConfig, Scenario, simulate
+from .version import __version__ as __version__
 
 __all__ = [
     "ADRCChannel",

@@ -2,13 +2,21 @@
 
 Each chunk of a study is one task: a pure function of (scenario, study size, chunk index,
 chunk size, seed, vary specification) to the chunk's result
-(:func:`morphquad.montecarlo.compute_chunk`). Tasks are submitted with ``retries=2``, so a
+(:func:`morphquad.montecarlo.compute_chunk`), run by the executor of :func:`dask_executor`
+given to :func:`morphquad.montecarlo.run_study`. This module does not import the study:
+the study is given the executor. Tasks are submitted with ``retries=2``, so a
 chunk whose worker dies is rerun elsewhere; the driver writes each chunk to disk as it
 arrives, so an interrupted study resumes from the chunks on disk like a local one. Because a
 run depends only on its own seed and every chunk is computed with the same padded size, the
 result equals the single-process one exactly.
 
 Usage::
+
+    from morphquad.distributed import dask_executor
+    from morphquad.montecarlo import run_study
+
+    with dask_executor(workers=4) as ex:                   # or scheduler="tcp://host:8786"
+        run_study(scenario, 10_000, "out", executor=ex)
 
     morphquad montecarlo hover --runs 10000 --workers 4          # local cluster of 4 processes
     morphquad montecarlo hover --runs 10000 --scheduler tcp://host:8786
@@ -17,16 +25,19 @@ Usage::
 from __future__ import annotations
 
 import re
-from collections.abc import Callable, Iterator, Mapping, Sequence
-from pathlib import Path
+from collections.abc import Callable, Iterator, Sequence
 from typing import Any
 
 from .errors import ConfigError
-from .montecarlo.batch import BatchResult
-from .montecarlo.study import run_study
-from .sim import Scenario
 
-__all__ = ["connect", "dask_executor", "local_cluster", "run_study_distributed"]
+__all__ = [
+    "CONNECT_TIMEOUT_S",
+    "DaskExecutor",
+    "check_scheduler_address",
+    "connect",
+    "dask_executor",
+    "local_cluster",
+]
 
 CONNECT_TIMEOUT_S = 5.0
 """Seconds to wait for a scheduler before giving up (an unreachable address fails fast)."""
@@ -83,12 +94,17 @@ def connect(address: str, timeout: float = CONNECT_TIMEOUT_S) -> Any:
         ) from None
 
 
+def _check_workers(workers: object) -> int:
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise ConfigError("workers", workers, "an integer >= 1 (worker processes)")
+    return workers
+
+
 def local_cluster(workers: int) -> Any:
     """A ``distributed.LocalCluster`` of ``workers`` single-threaded processes on loopback."""
     from distributed import LocalCluster
 
-    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
-        raise ConfigError("workers", workers, "an integer >= 1 (worker processes)")
+    _check_workers(workers)
     return LocalCluster(
         n_workers=workers,
         processes=True,
@@ -98,26 +114,78 @@ def local_cluster(workers: int) -> Any:
     )
 
 
-def dask_executor(
-    client: Any, retries: int = 2
-) -> Callable[
-    [Callable[[int], dict[str, Any]], Sequence[int]], Iterator[tuple[int, dict[str, Any]]]
-]:
-    """An executor for :func:`morphquad.montecarlo.run_study` that runs chunks on ``client``.
+class DaskExecutor:
+    """An executor for :func:`morphquad.montecarlo.run_study` that runs chunks on Dask.
 
-    Results are yielded as they complete (in any order); a task whose worker dies is retried up
-    to ``retries`` times.
+    Made by :func:`dask_executor`. Called as ``executor(task, chunk_indices)`` it submits one
+    task per chunk and yields ``(index, result)`` as they complete (in any order); a task whose
+    worker dies is retried up to ``retries`` times. It connects (or starts its local cluster)
+    on entering ``with`` or on the first call, and :meth:`close` (leaving ``with``) closes only
+    what it opened itself: a client given to it stays open.
     """
-    from distributed import as_completed
 
-    def run(
-        task: Callable[[int], dict[str, Any]], todo: Sequence[int]
+    def __init__(
+        self,
+        client: Any = None,
+        *,
+        workers: int | None = None,
+        scheduler: str | None = None,
+        retries: int = 2,
+    ) -> None:
+        given = [x is not None for x in (client, scheduler, workers)]
+        if sum(given) != 1:
+            raise ConfigError(
+                "workers/scheduler",
+                {"workers": workers, "scheduler": scheduler, "client": client},
+                "exactly one of workers, scheduler or client",
+            )
+        if scheduler is not None:
+            scheduler = check_scheduler_address(scheduler)  # before anything starts
+        if workers is not None:
+            _check_workers(workers)
+        self.client, self.retries = client, retries
+        self.workers, self.scheduler = workers, scheduler
+        self._own_client = client is None
+        self._cluster: Any = None
+
+    def open(self) -> DaskExecutor:
+        """Connect to the scheduler or start the local cluster (once); return ``self``."""
+        if self.client is None:
+            if self.workers is not None:
+                from distributed import Client
+
+                self._cluster = local_cluster(self.workers)
+                self.client = Client(self._cluster)
+            else:
+                self.client = connect(str(self.scheduler))
+        return self
+
+    def close(self) -> None:
+        """Close the client and cluster this executor opened (a given client stays open)."""
+        if self._own_client and self.client is not None:
+            self.client.close()
+            self.client = None
+        if self._cluster is not None:
+            self._cluster.close()
+            self._cluster = None
+
+    def __enter__(self) -> DaskExecutor:
+        return self.open()
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def __call__(
+        self, task: Callable[[int], dict[str, Any]], todo: Sequence[int]
     ) -> Iterator[tuple[int, dict[str, Any]]]:
         if not todo:
             return
+        from distributed import as_completed
+
+        client = self.open().client
         futures = {
             client.submit(
-                task, c, retries=retries, pure=False, key=f"morphquad-chunk-{c}-{id(task)}"
+                task, c, retries=self.retries, pure=False, key=f"morphquad-chunk-{c}-{id(task)}"
             ): c
             for c in todo
         }
@@ -128,71 +196,30 @@ def dask_executor(
             for fut in futures:
                 fut.release()
 
-    return run
 
-
-def run_study_distributed(
-    scenario: Scenario,
-    n_runs: int,
-    out: str | Path,
+def dask_executor(
+    client: Any = None,
     *,
     workers: int | None = None,
     scheduler: str | None = None,
-    client: Any = None,
-    seed: int = 0,
-    vary: Mapping[str, str] | Sequence[str] | None = None,
-    chunk_size: int | None = None,
-    progress: bool = True,
-    max_chunks: int | None = None,
-    scenario_source: str | None = None,
-    figures: bool = True,
-    layout: str = "auto",
-    overwrite: bool = False,
-) -> BatchResult:
-    """:func:`morphquad.montecarlo.run_study` with its chunks run on Dask.
+    retries: int = 2,
+) -> DaskExecutor:
+    """A Dask executor for ``run_study(scenario, n_runs, out, executor=...)``.
 
-    Give exactly one of ``client`` (an existing ``distributed.Client``), ``scheduler`` (its
-    address, ``PROTOCOL://HOST:PORT``; an unreachable one fails within
-    :data:`CONNECT_TIMEOUT_S`) or ``workers`` (start a local cluster of that many processes,
-    closed afterwards).
+    Give exactly one of ``client`` (an existing ``distributed.Client``, left open),
+    ``scheduler`` (its address, ``PROTOCOL://HOST:PORT``; an unreachable one fails within
+    :data:`CONNECT_TIMEOUT_S`) or ``workers`` (a local cluster of that many processes). Use it
+    in ``with`` so that the client and cluster it opens are closed afterwards::
+
+        with dask_executor(workers=4) as ex:
+            result = run_study(scenario, 10_000, "out", executor=ex)
+
+    Args:
+        client, workers, scheduler: where the chunks run (exactly one).
+        retries: how often a chunk whose worker died is resubmitted.
+
+    Raises:
+        ConfigError: not exactly one of the three, a malformed address or ``workers < 1``
+            (at once); no scheduler answering (on entering ``with`` or the first call).
     """
-    given = [x is not None for x in (client, scheduler, workers)]
-    if sum(given) != 1:
-        raise ConfigError(
-            "workers/scheduler",
-            {"workers": workers, "scheduler": scheduler, "client": client},
-            "exactly one of workers, scheduler or client",
-        )
-    if scheduler is not None:
-        check_scheduler_address(scheduler)  # before anything starts
-    from distributed import Client
-
-    cluster = None
-    own = client is None
-    if client is None:
-        if workers is not None:
-            cluster = local_cluster(workers)
-            client = Client(cluster)
-        else:
-            client = connect(str(scheduler))
-    try:
-        return run_study(
-            scenario,
-            n_runs,
-            out,
-            seed=seed,
-            vary=vary,
-            chunk_size=chunk_size,
-            progress=progress,
-            max_chunks=max_chunks,
-            scenario_source=scenario_source,
-            executor=dask_executor(client),
-            figures=figures,
-            layout=layout,  # type: ignore[arg-type]
-            overwrite=overwrite,
-        )
-    finally:
-        if own:
-            client.close()
-        if cluster is not None:
-            cluster.close()
+    return DaskExecutor(client, workers=workers, scheduler=scheduler, retries=retries)

@@ -6,6 +6,8 @@ matplotlib is imported inside the functions only, so ``import morphquad`` never 
   rotor speeds), used by ``morphquad run --plot``.
 - The paper figures (Fig. 2-8 of He et al. 2023) used by :mod:`morphquad.reproduce`:
   :func:`plot_shapes`, :func:`plot_arm_angles`, :func:`plot_estimation`, :func:`plot_position`.
+- :func:`plot_study`: the figures of a Monte-Carlo study (metric histograms, worst runs), written
+  by :func:`morphquad.montecarlo.write_report`.
 
 Line styles follow the paper: true value black solid, GPI (or PD+GPI) red solid, ESO (or PD)
 blue dashed, desired position black dashed.
@@ -26,6 +28,7 @@ __all__ = [
     "plot_position",
     "plot_run",
     "plot_shapes",
+    "plot_study",
     "save_figure",
 ]
 
@@ -310,3 +313,57 @@ def plot_position(
     fig.suptitle(title)
     fig.tight_layout()
     return save_figure(fig, out_dir, stem)
+
+
+STUDY_UNITS = {
+    "pos_rmse": "m",
+    "pos_peak": "m",
+    "att_rmse": "rad",
+    "est_rms": "rad/s^2",
+    "sat_time": "s",
+}
+"""Units of the Monte-Carlo summary metrics (:data:`morphquad.montecarlo.METRICS`)."""
+
+
+def plot_study(result: Any, out_dir: str | Path) -> list[Path]:
+    """The figures of a Monte-Carlo study: ``hist_metrics.png`` and ``worst_runs.png``.
+
+    Args:
+        result: a :class:`~morphquad.montecarlo.BatchResult` (summary metrics per run).
+        out_dir: output folder.
+
+    Returns:
+        The two paths: a histogram per metric over the successful runs, and the ten worst
+        runs by position RMSE (runs that did not succeed first, in red).
+    """
+    plt = _plt()
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    names = list(result.metrics)
+    ok = np.asarray(result.ok)
+    fig, axes = plt.subplots(1, len(names), figsize=(3.2 * len(names), 2.8), squeeze=False)
+    for ax, m in zip(axes[0], names, strict=True):
+        v = np.asarray(result.metrics[m])
+        v = v[ok & np.isfinite(v)]
+        ax.hist(v, bins=min(40, max(5, v.size // 5 + 1)))
+        ax.set_xlabel(f"{m} ({STUDY_UNITS.get(m, '-')})")
+    axes[0][0].set_ylabel("runs")
+    fig.suptitle(f"{result.scenario.name}: {result.n_runs} runs, {np.sum(~ok)} failed")
+    fig.tight_layout()
+    paths = [out / "hist_metrics.png", out / "worst_runs.png"]
+    fig.savefig(paths[0], dpi=110)
+    plt.close(fig)
+    # worst runs by position RMSE (failed runs first)
+    score = np.where(ok, np.nan_to_num(np.asarray(result.metrics["pos_rmse"]), nan=np.inf), np.inf)
+    worst = np.argsort(-score, kind="stable")[: min(10, result.n_runs)]
+    fig, ax = plt.subplots(figsize=(6, 3))
+    vals = np.where(np.isfinite(score[worst]), score[worst], 0.0)
+    colors = ["tab:red" if not ok[i] else "tab:blue" for i in worst]
+    ax.bar([str(int(i)) for i in worst], vals, color=colors)
+    ax.set_xlabel("run (red: did not succeed)")
+    ax.set_ylabel("pos_rmse (m)")
+    ax.set_title("worst runs (rerun one with simulate(scenario_for_run(...)))", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(paths[1], dpi=110)
+    plt.close(fig)
+    return paths

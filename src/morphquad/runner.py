@@ -1,9 +1,10 @@
-"""The ``list``, ``check`` and ``run`` commands (``morphquad.cli`` dispatches here).
+"""The ``list``, ``check`` and ``run`` commands as library functions.
 
-Each command is also a function: :func:`list_text`, :func:`check_text`, :func:`run_scenario`,
-:func:`metrics_table`. :func:`main` maps an ``argparse`` namespace to them and returns the exit code:
-0 success, 3 a run that diverged or produced NaN (its data is still saved); errors in the scenario
-raise :class:`~morphquad.errors.MorphquadError`, which the CLI turns into exit code 2.
+:func:`list_text`, :func:`check_text`, :func:`run_scenario`, :func:`compute_metrics` and
+:func:`metrics_table`; :mod:`morphquad.cli.run` maps an ``argparse`` namespace to them and
+returns the exit code: :data:`EXIT_OK` success, :data:`EXIT_DIVERGED` a run that diverged or
+produced NaN (its data is still saved); errors in the scenario raise
+:class:`~morphquad.errors.MorphquadError`, which the CLI turns into exit code 2.
 """
 
 from __future__ import annotations
@@ -15,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from .errors import ConfigError, ExitStatus
+from .errors import ConfigError
 
 EXIT_OK = 0
 EXIT_DIVERGED = 3
@@ -110,7 +111,7 @@ def morph_warnings(scenario: Any) -> list[str]:
     t_end = float(t1) if t1 is not None else (float(t0) if t0 is not None else 0.0)
     n = int(min(max(scenario.n_steps, 1), 20000))
     ts = np.linspace(0.0, max(dur, t_end), n + 1)
-    cmd = np.degrees(np.asarray(jax.vmap(morph)(jnp.asarray(ts, jnp.float64)), float))
+    cmd = np.degrees(np.asarray(jax.vmap(morph)(jnp.asarray(ts, dtype=float)), float))
     in_run = ts <= dur + 1e-12
     fmt = lambda a: "[" + ", ".join(f"{x:.1f}" for x in a) + "]"  # noqa: E731
     if t0 is not None and float(t0) >= dur:
@@ -344,21 +345,3 @@ def run_scenario(
             written += [Path(p) for p in plot_run(result, out_dir, stem=f"{name}-run")]
         lines.append("wrote " + ", ".join(str(p) for p in written))
     return result, written, "\n".join(lines)
-
-
-def main(args: Any) -> int:
-    """Run the ``list``, ``check`` or ``run`` command from an ``argparse`` namespace."""
-    if args.command == "list":
-        print(list_text())
-        return EXIT_OK
-    if args.command == "check":
-        print(check_text(args.scenario))
-        return EXIT_OK
-    if args.command == "run":
-        out = args.out if args.out is not None else "morphquad-out"
-        result, _, report = run_scenario(
-            args.scenario, out, bool(args.plot), bool(getattr(args, "overwrite", False))
-        )
-        print(report)
-        return EXIT_OK if result.status is ExitStatus.SUCCESS else EXIT_DIVERGED
-    raise ConfigError("command", args.command, "one of list, check, run")

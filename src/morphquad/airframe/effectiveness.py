@@ -19,6 +19,7 @@ from __future__ import annotations
 from typing import Literal
 
 import jax.numpy as jnp
+import numpy as np
 from jax import Array
 from jax.typing import ArrayLike
 
@@ -28,7 +29,9 @@ from .model import Airframe, require_airframe
 
 __all__ = ["effectiveness_matrix"]
 
-_PAPER_SIGNS = jnp.array([[1.0, -1.0, -1.0, 1.0], [1.0, 1.0, -1.0, -1.0]])
+# numpy, not jnp: a module-level jnp array would fix its dtype at import, before a caller
+# chooses float64 (jax_enable_x64)
+_PAPER_SIGNS = np.array([[1.0, -1.0, -1.0, 1.0], [1.0, 1.0, -1.0, -1.0]])
 
 
 def effectiveness_matrix(
@@ -66,8 +69,9 @@ def effectiveness_matrix(
     kt = airframe.thrust_coefficient * airframe.thrust_efficiency
     kt = jnp.broadcast_to(kt, r.shape[:-1])
     if rows == "paper":
-        tx = kt * _PAPER_SIGNS[0] * jnp.abs(r[..., 1])
-        ty = kt * _PAPER_SIGNS[1] * jnp.abs(r[..., 0])
+        signs = jnp.asarray(_PAPER_SIGNS, dtype=kt.dtype)
+        tx = kt * signs[0] * jnp.abs(r[..., 1])
+        ty = kt * signs[1] * jnp.abs(r[..., 0])
     else:
         tx = -kt * r[..., 1]
         ty = kt * r[..., 0]

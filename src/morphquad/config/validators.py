@@ -49,6 +49,7 @@ __all__ = [
     "check_str",
     "choices",
     "is_tracer",
+    "shown_value",
     "valid_mask",
 ]
 
@@ -58,7 +59,8 @@ def is_tracer(x: Any) -> bool:
     return any(isinstance(leaf, jax.core.Tracer) for leaf in jax.tree_util.tree_leaves(x))
 
 
-def _shown(value: Any) -> Any:
+def shown_value(value: Any) -> Any:
+    """``value`` as an error message shows it: numpy and JAX arrays as Python numbers or lists."""
     if isinstance(value, np.generic):
         return value.item()
     if isinstance(value, np.ndarray | jax.Array):
@@ -102,7 +104,7 @@ class Rule:
             return value
         if not bool(self.mask(value)):
             exp = f"{self.expected} ({unit})" if unit else self.expected
-            raise ConfigError(field, _shown(value), exp, self.fix, source)
+            raise ConfigError(field, shown_value(value), exp, self.fix, source)
         return value
 
 
@@ -245,7 +247,7 @@ def check_vector(
     if ok and not is_tracer(value):
         ok = all(not isinstance(v, bool) for v in list(value))
     if not ok:
-        raise ConfigError(field, _shown(value), f"a list of {n} finite numbers", None, source)
+        raise ConfigError(field, shown_value(value), f"a list of {n} finite numbers", None, source)
     if is_tracer(value):
         return value  # type: ignore[no-any-return]
     rule.check(np.asarray(value, np.float64), field, source, unit)
@@ -354,7 +356,7 @@ def check_airframe(
     for name, ok, value, expected, fix in airframe_faults(fields):
         if not bool(ok):
             label = names[name] if names and name in names else f"Airframe.{name}"
-            raise ConfigError(label, _shown(value), expected, fix, source)
+            raise ConfigError(label, shown_value(value), expected, fix, source)
 
 
 def check_arm_angles(

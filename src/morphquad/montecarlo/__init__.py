@@ -57,8 +57,10 @@ Layout of the package:
   parameter draws, :func:`scenario_for_run`;
 - :mod:`morphquad.montecarlo.batch`: the summary accumulator and metrics, batched execution
   (:func:`compute_chunk`, :func:`simulate_batch`), :class:`BatchResult` and summary statistics;
-- :mod:`morphquad.montecarlo.study`: resumable studies on disk (:func:`run_study`), reports,
-  figures and the ``morphquad montecarlo`` command (:func:`main`).
+- :mod:`morphquad.montecarlo.study`: resumable studies on disk (:func:`run_study`, any executor:
+  serial, or :func:`morphquad.distributed.dask_executor`) and reports; the figures are
+  :func:`morphquad.plotting.plot_study`, the ``morphquad montecarlo`` command
+  :mod:`morphquad.cli.montecarlo`.
 """
 
 from __future__ import annotations
@@ -79,7 +81,6 @@ from .batch import (
 from .batch import SummaryAccumulator as SummaryAccumulator
 from .study import Executor as Executor
 from .study import StudyInterrupted as StudyInterrupted
-from .study import main as main
 from .study import run_study
 from .study import scenario_fingerprint as scenario_fingerprint
 from .study import write_report as write_report

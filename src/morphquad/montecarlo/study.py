@@ -1,8 +1,10 @@
-"""Resumable studies on disk, reports and figures, and the ``morphquad montecarlo`` command.
+"""Resumable studies on disk and their reports.
 
 :func:`run_study` writes a manifest and one file per finished chunk under its output folder, so
 an interrupted study resumes where it stopped; chunks can run on any executor (serial by
-default, Dask with :mod:`morphquad.distributed`).
+default; ``executor=morphquad.distributed.dask_executor(...)`` for Dask; this module does not
+import it). The figures are drawn by :func:`morphquad.plotting.plot_study`; the
+``morphquad montecarlo`` command is :mod:`morphquad.cli.montecarlo`.
 """
 
 from __future__ import annotations
@@ -23,6 +25,7 @@ from typing import Any
 import jax
 import numpy as np
 
+from .. import version
 from ..errors import ConfigError
 from ..results import check_output_dir
 from ..sim import Scenario, build_model
@@ -40,7 +43,6 @@ from .vary import _vary_dict, parse_vary, resolve_vary
 __all__ = [
     "Executor",
     "StudyInterrupted",
-    "main",
     "run_study",
     "scenario_fingerprint",
     "write_report",
@@ -293,7 +295,8 @@ def run_study(
             result; for tests and time-boxed sessions).
         scenario_source: how the scenario was named (for the manifest).
         executor: ``executor(task, chunk_indices)`` yielding ``(index, result)`` in any order;
-            default serial (see :mod:`morphquad.distributed`).
+            default serial. For Dask: ``with morphquad.distributed.dask_executor(workers=4) as
+            ex: run_study(..., executor=ex)`` (or ``scheduler=ADDRESS``, ``client=CLIENT``).
         figures: write the figures (matplotlib, Agg backend).
         layout: how the chunks are compiled (:data:`~morphquad.montecarlo.batch.Layout`).
         overwrite: discard whatever study ``out`` holds and recompute.
@@ -303,8 +306,6 @@ def run_study(
             path does not exist in this scenario (nothing is written then).
         StudyInterrupted: Ctrl-C (a ``KeyboardInterrupt``); the finished chunks are saved.
     """
-    import morphquad
-
     if not isinstance(scenario, Scenario):
         raise TypeError(
             f"run_study: scenario must be a morphquad.Scenario, got {type(scenario).__name__} "
@@ -331,7 +332,7 @@ def run_study(
         "duration": scenario.duration,
         "dt": scenario.dt,
         "layout": layout,
-        "morphquad_version": morphquad.__version__,
+        "morphquad_version": version.__version__,
     }
     study = _digest({k: v for k, v in manifest.items() if k != "scenario"})
     manifest["study"] = study
@@ -431,107 +432,7 @@ def write_report(result: BatchResult, out: str | Path, figures: bool = True) -> 
     (out / "summary.json").write_text(json.dumps(summ, indent=2, allow_nan=True))
     result.to_dataframe().to_csv(out / "metrics.csv")
     if figures:
-        _figures(result, out)
+        from ..plotting import plot_study
+
+        plot_study(result, out)
     return summ
-
-
-def _figures(result: BatchResult, out: Path) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    units = {
-        "pos_rmse": "m",
-        "pos_peak": "m",
-        "att_rmse": "rad",
-        "est_rms": "rad/s^2",
-        "sat_time": "s",
-    }
-    ok = result.ok
-    fig, axes = plt.subplots(1, len(METRICS), figsize=(3.2 * len(METRICS), 2.8))
-    for ax, m in zip(axes, METRICS, strict=True):
-        v = result.metrics[m][ok & np.isfinite(result.metrics[m])]
-        ax.hist(v, bins=min(40, max(5, v.size // 5 + 1)))
-        ax.set_xlabel(f"{m} ({units[m]})")
-    axes[0].set_ylabel("runs")
-    fig.suptitle(f"{result.scenario.name}: {result.n_runs} runs, {np.sum(~ok)} failed")
-    fig.tight_layout()
-    fig.savefig(out / "hist_metrics.png", dpi=110)
-    plt.close(fig)
-    # worst runs by position RMSE (failed runs first)
-    score = np.where(ok, np.nan_to_num(result.metrics["pos_rmse"], nan=np.inf), np.inf)
-    worst = np.argsort(-score, kind="stable")[: min(10, result.n_runs)]
-    fig, ax = plt.subplots(figsize=(6, 3))
-    vals = np.where(np.isfinite(score[worst]), score[worst], 0.0)
-    colors = ["tab:red" if not ok[i] else "tab:blue" for i in worst]
-    ax.bar([str(int(i)) for i in worst], vals, color=colors)
-    ax.set_xlabel("run (red: did not succeed)")
-    ax.set_ylabel("pos_rmse (m)")
-    ax.set_title("worst runs (rerun one with simulate(scenario_for_run(...)))", fontsize=9)
-    fig.tight_layout()
-    fig.savefig(out / "worst_runs.png", dpi=110)
-    plt.close(fig)
-
-
-# --------------------------------------------------------------------------------------------
-# Command line
-
-
-def _print_summary(summ: Mapping[str, Mapping[str, float]]) -> None:
-    a = summ["_all"]
-    print(
-        f"runs {int(a['runs'])}, invalid parameters {int(a.get('invalid', 0))} (not simulated), "
-        f"failed {int(a['failed'])} ({100 * a['failure_rate']:.1f} % of the simulated runs)"
-    )
-    print(f"{'metric':<10}{'mean':>12}{'p5':>12}{'p50':>12}{'p95':>12}{'max':>12}{'fail %':>8}")
-    for m in METRICS:
-        s = summ[m]
-        print(
-            f"{m:<10}{s['mean']:>12.4g}{s['p5']:>12.4g}{s['p50']:>12.4g}{s['p95']:>12.4g}"
-            f"{s['max']:>12.4g}{100 * s['failure_rate']:>8.1f}"
-        )
-
-
-def main(args: Any) -> int:
-    """``morphquad montecarlo`` (arguments defined in :mod:`morphquad.cli`)."""
-    from ..scenario import load_scenario
-
-    check_output_dir(args.out)
-    scenario = load_scenario(args.scenario)
-    specs = parse_vary(list(args.vary))
-    overwrite = bool(getattr(args, "overwrite", False))
-    common = dict(
-        seed=args.seed,
-        vary=[s.text for s in specs],
-        chunk_size=args.chunk,
-        progress=not args.no_progress,
-        scenario_source=str(args.scenario),
-        layout=args.layout,
-        overwrite=overwrite,
-    )
-    try:
-        if args.workers is not None or args.scheduler is not None:
-            from ..distributed import run_study_distributed
-
-            result = run_study_distributed(
-                scenario,
-                args.runs,
-                args.out,
-                workers=args.workers,
-                scheduler=args.scheduler,
-                **common,
-            )
-        else:
-            result = run_study(scenario, args.runs, args.out, **common)
-    except StudyInterrupted as stop:
-        again = " without --overwrite" if overwrite else ""
-        print(
-            f"morphquad: interrupted: {stop.saved} of {stop.total} runs saved in {stop.out}; "
-            f"rerun the same command{again} to resume",
-            file=sys.stderr,
-        )
-        return 130
-    _print_summary(result.summary())
-    print(f"results in {args.out} (summary.json, metrics.csv, hist_metrics.png, worst_runs.png)")
-    return 0

@@ -465,7 +465,7 @@ def validate_draws(
 
 
 def _err(plan: _Plan, k: int, value: Any, expected: str, fix: str | None) -> ConfigError:
-    return ConfigError(plan.specs[k].path, val._shown(np.asarray(value)), expected, fix)
+    return ConfigError(plan.specs[k].path, val.shown_value(np.asarray(value)), expected, fix)
 
 
 def _err_at(
@@ -475,7 +475,7 @@ def _err_at(
 
 
 def _labelled_err(label: str, values: Any, expected: str, fix: str | None, j: int) -> ConfigError:
-    return ConfigError(label, val._shown(np.asarray(values)[j]), expected, fix)
+    return ConfigError(label, val.shown_value(np.asarray(values)[j]), expected, fix)
 
 
 def _run_value(values: Sequence[np.ndarray], j: int, k: int) -> Any:

@@ -31,12 +31,10 @@ Layout of the package:
   (:data:`CLAIMS`) and one sentence per option on the asymmetric case;
 - :mod:`morphquad.reproduce.report`: :class:`Report`, the figures (drawn by
   :mod:`morphquad.plotting`), ``report.md`` / ``report.json`` and :func:`reproduce`;
-- this module: the ``morphquad reproduce`` command (:func:`main`).
+- the ``morphquad reproduce`` command is :mod:`morphquad.cli.reproduce`.
 """
 
 from __future__ import annotations
-
-from typing import Any
 
 from .analysis import FLAT_AFTER as FLAT_AFTER
 from .analysis import OSC_LIMIT as OSC_LIMIT
@@ -67,18 +65,4 @@ from .runs import scenario_file as scenario_file
 from .verdicts import CHANGE_TOL as CHANGE_TOL
 from .verdicts import CLAIMS
 
-__all__ = ["CLAIMS", "Report", "main", "reproduce"]
-
-
-def main(args: Any) -> int:
-    """``morphquad reproduce``: ``args.out`` (folder), ``args.no_progress``, optional ``args.quick``."""
-    rep = reproduce(
-        args.out,
-        progress=not getattr(args, "no_progress", False),
-        quick=getattr(args, "quick", False),
-    )
-    print(f"wrote {len(rep.figures)} figure files, report.md and report.json to {rep.out_dir}")
-    for c in rep.claims:
-        print(f"- {c['id']}: {c['verdict']} ({c['measured']})")
-    print(f"total {rep.total_seconds:.0f} s")
-    return 0
+__all__ = ["CLAIMS", "Report", "reproduce"]

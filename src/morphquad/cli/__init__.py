@@ -1,135 +1,42 @@
-"""Command line: a thin layer over the library (every command is also a function)."""
+"""Command line: a thin layer over the library (every command is also a function).
+
+``main`` parses the arguments and hands each command to its module: :mod:`.airframe`
+(``airframe``), :mod:`.run` (``list``, ``check``, ``run``), :mod:`.montecarlo` and
+:mod:`.reproduce`. The command line computes in float64 (the reference accuracy): it turns on
+``jax_enable_x64`` first thing, before any array is built; the library itself leaves JAX's
+configuration to its user.
+"""
 
 from __future__ import annotations
 
 import argparse
-import json
+import importlib
 import sys
 from collections.abc import Sequence
 from typing import Any
 
-import numpy as np
+from ..errors import MorphquadError
+from .airframe import airframe_report, check_arms_deg
 
-from .errors import MorphquadError
-
-
-def airframe_report(name_or_path: str = "default", arms_deg: Sequence[float] | None = None) -> dict:
-    """Mass properties, allocation matrix and authority for the X, H and given shapes.
-
-    Returns a JSON-serialisable dict; ``morphquad airframe`` prints it.
-    """
-    from pathlib import Path
-
-    import jax.numpy as jnp
-
-    from .airframe import load_airframe, mass_properties
-    from .allocation import effectiveness_matrix, hover_speeds, normalized_determinant
-
-    af = load_airframe(name_or_path)
-    shapes: dict[str, list[float]] = {"X": [45.0] * 4, "H": [0.0, 90.0, 0.0, 90.0]}
-    if arms_deg is not None:
-        shapes["given"] = check_arms_deg(af, arms_deg)
-    path = Path(name_or_path)
-    source = str(path.resolve()) if path.is_file() else f"built-in preset {str(name_or_path)!r}"
-    out: dict[str, Any] = {"airframe": af.name, "source": source, "shapes": {}}
-    for label, deg in shapes.items():
-        theta = jnp.deg2rad(jnp.asarray(deg))
-        mp = mass_properties(af, theta)
-        m = effectiveness_matrix(af, theta)
-        hover = hover_speeds(af, theta)
-        wmax2 = float(af.rotor_speed_max) ** 2
-        # authority: largest |tau| on each axis with all rotors within [0, omega_max^2]
-        # while holding hover thrust (linear program solved in closed form per axis via
-        # the feasible interval along M^-1 e_k).
-        minv = np.linalg.inv(np.asarray(m))
-        base = minv @ np.array([float(mp.mass) * 9.81, 0, 0, 0])
-        auth = []
-        for k in (1, 2, 3):
-            d = minv[:, k]
-            lo, hi = -np.inf, np.inf
-            for bi, di in zip(base, d, strict=True):
-                if abs(di) < 1e-300:
-                    continue
-                a, b = (0 - bi) / di, (wmax2 - bi) / di
-                lo, hi = max(lo, min(a, b)), min(hi, max(a, b))
-            auth.append(float(min(abs(lo), abs(hi))))
-        out["shapes"][label] = {
-            "arm_angles_deg": deg,
-            "mass_kg": float(mp.mass),
-            "cog_m": np.asarray(mp.cog).tolist(),
-            "inertia_kg_m2": np.asarray(mp.inertia).tolist(),
-            "effectiveness_matrix": np.asarray(m).tolist(),
-            "condition_number": float(np.linalg.cond(np.asarray(m))),
-            "normalized_determinant": float(normalized_determinant(af, m)),
-            "hover_rotor_speed_rad_s": np.asarray(hover).tolist(),
-            "authority_at_hover_N_m": dict(zip(("roll", "pitch", "yaw"), auth, strict=True)),
-        }
-    return out
+__all__ = [
+    "airframe_report",
+    "build_parser",
+    "check_arms_deg",
+    "enable_compilation_cache",
+    "enable_float64",
+    "main",
+]
 
 
-def check_arms_deg(af: Any, arms_deg: Sequence[float]) -> list[float]:
-    """The four arm angles (deg) of ``--arms-deg``, checked against the airframe's limits.
-
-    Raises:
-        ConfigError: not 4 values, a NaN or infinite value, or an angle outside
-            ``[arm_min, arm_max]`` of the airframe (the message names the limits).
-    """
-    from .errors import ConfigError
-
-    vals = [float(a) for a in arms_deg]
-    if len(vals) != 4:
-        raise ConfigError(
-            "--arms-deg",
-            vals,
-            "4 angles (deg), one per arm",
-            f"--arms-deg needs 4 angles (deg), got {len(vals)}: e.g. --arms-deg 0 45 45 45",
-        )
-    bad = [v for v in vals if not np.isfinite(v)]
-    if bad:
-        raise ConfigError(
-            "--arms-deg",
-            vals,
-            "4 finite angles (deg)",
-            f"--arms-deg got {', '.join(map(str, bad))}; give numbers such as 0 45 45 45",
-        )
-    lo = np.broadcast_to(np.degrees(np.asarray(af.arm_min, float)), (4,))
-    hi = np.broadcast_to(np.degrees(np.asarray(af.arm_max, float)), (4,))
-    # a hair of tolerance: the limits are stored in rad, the angles typed in deg
-    out = [i for i, v in enumerate(vals) if not lo[i] - 1e-9 <= v <= hi[i] + 1e-9]
-    if out:
-        arms = ", ".join(f"arm {i + 1} = {vals[i]:g}" for i in out)
-        raise ConfigError(
-            "--arms-deg",
-            vals,
-            f"angles within the airframe's arm limits [{lo.min():g}, {hi.max():g}] deg "
-            f"(arm_min, arm_max of {af.name!r})",
-            f"{arms} deg is outside; give angles between {lo.min():g} and {hi.max():g} deg",
-        )
-    return vals
-
-
-def _print_airframe(rep: dict) -> None:
-    print(f"airframe: {rep['airframe']} (from {rep.get('source', 'a preset')})")
-    for label, s in rep["shapes"].items():
-        print(f"\n== {label} shape, arms {s['arm_angles_deg']} deg ==")
-        print(
-            f"mass {s['mass_kg']:.4f} kg   CoG [m] {np.array2string(np.array(s['cog_m']), precision=5)}"
-        )
-        print("inertia about CoG [kg m^2]:")
-        print(np.array2string(np.array(s["inertia_kg_m2"]), precision=4, suppress_small=True))
-        print("effectiveness matrix (rows f, tau_x, tau_y, tau_z per (rad/s)^2):")
-        print(np.array2string(np.array(s["effectiveness_matrix"]), precision=3))
-        print(
-            f"condition number {s['condition_number']:.1f}, normalised det "
-            f"{s['normalized_determinant']:.3f}"
-        )
-        hs = ", ".join(f"{v:.1f}" for v in s["hover_rotor_speed_rad_s"])
-        print(f"hover rotor speeds [rad/s]: {hs}")
-        a = s["authority_at_hover_N_m"]
-        print(
-            f"authority at hover [N m]: roll {a['roll']:.4f}  pitch {a['pitch']:.4f}  "
-            f"yaw {a['yaw']:.4f}"
-        )
+_COMMANDS = {
+    "airframe": "airframe",
+    "list": "run",
+    "check": "run",
+    "run": "run",
+    "reproduce": "reproduce",
+    "montecarlo": "montecarlo",
+}
+"""The module of this package that runs each command (its ``main(args) -> int``)."""
 
 
 class _Parser(argparse.ArgumentParser):
@@ -145,17 +52,17 @@ class _Parser(argparse.ArgumentParser):
 
 
 def _version() -> str:
-    from . import __version__
+    from .. import version
 
-    return f"morphquad {__version__}"
+    return f"morphquad {version.__version__}"
 
 
 def build_parser() -> argparse.ArgumentParser:
     """The ``morphquad`` argument parser (each subcommand's block belongs to its module)."""
-    p = _Parser(prog="morphquad", description=__doc__)
+    p = _Parser(prog="morphquad", description=(__doc__ or "").splitlines()[0])
     p.add_argument("--version", action="version", version=_version(), help="print the version")
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    # -- airframe (airframe/)
+    # -- airframe (cli/airframe.py)
     a = sub.add_parser("airframe", help="mass properties and allocation of an airframe")
     a.add_argument("airframe", nargs="?", default="default", help="preset name or TOML file")
     a.add_argument(
@@ -168,7 +75,7 @@ def build_parser() -> argparse.ArgumentParser:
         "arm limits, e.g. --arms-deg 0 45 45 45",
     )
     a.add_argument("--json", action="store_true", help="machine-readable output")
-    # -- list / check / run (scenario/, runner.py)
+    # -- list / check / run (cli/run.py over runner.py)
     sub.add_parser("list", help="built-in airframes and scenarios")
     c = sub.add_parser("check", help="validate a scenario file without running it")
     c.add_argument("scenario", help="scenario name or TOML file")
@@ -184,7 +91,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument(
         "--overwrite", action="store_true", help="replace results of an earlier run in --out"
     )
-    # -- reproduce (reproduce/)
+    # -- reproduce (cli/reproduce.py)
     rp = sub.add_parser("reproduce", help="reproduce every result of the paper")
     rp.add_argument("--out", default="reproduce-out", help="output folder")
     rp.add_argument("--no-progress", action="store_true", help="no progress display")
@@ -192,7 +99,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--quick", action="store_true", help="shorter runs (8.5 s instead of 15 s), same figures"
     )
     rp.add_argument("--overwrite", action="store_true", help="replace an earlier report in --out")
-    # -- montecarlo (montecarlo/)
+    # -- montecarlo (cli/montecarlo.py)
     mc = sub.add_parser("montecarlo", help="Monte-Carlo study of a scenario")
     mc.add_argument("scenario", help="scenario name or TOML file")
     mc.add_argument("--runs", type=int, default=100, help="number of runs")
@@ -238,6 +145,13 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def enable_float64() -> None:
+    """Compute in float64 (``jax_enable_x64``), as every command does; call before building arrays."""
+    import jax
+
+    jax.config.update("jax_enable_x64", True)
+
+
 def enable_compilation_cache() -> str | None:
     """Turn on JAX's persistent compilation cache for the command line.
 
@@ -269,8 +183,8 @@ def _check_outputs(args: Any) -> None:
     """Refuse an unusable ``--out`` (and an earlier report without ``--overwrite``) up front."""
     from pathlib import Path
 
-    from .errors import ConfigError
-    from .results import check_output_dir
+    from ..errors import ConfigError
+    from ..results import check_output_dir
 
     if args.command not in ("run", "reproduce", "montecarlo") or getattr(args, "list_paths", False):
         return
@@ -293,6 +207,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     Returns the exit status: 0 success, 2 an error (one line ``morphquad: error: ...`` on
     stderr), 3 a run that diverged, 130 interrupted (Ctrl-C).
     """
+    enable_float64()
     try:
         args = build_parser().parse_args(argv)
     except SystemExit as stop:  # --help, --version, or a usage error already printed
@@ -305,38 +220,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.command in ("run", "reproduce", "montecarlo"):
         enable_compilation_cache()
     try:
-        if args.command == "airframe":
-            rep = airframe_report(args.airframe, args.arms_deg)
-            if args.json:
-                print(json.dumps(rep, indent=2))
-            else:
-                _print_airframe(rep)
-            return 0
-        if args.command in ("list", "check", "run"):
-            from .runner import main as runner_main
-
-            return int(runner_main(args))
-        if args.command == "reproduce":
-            from .reproduce import main as reproduce_main
-
-            return int(reproduce_main(args))
-        if args.command == "montecarlo":
-            if args.list_paths:
-                from .montecarlo import list_vary_paths
-                from .scenario import load_scenario
-
-                print("\n".join(list_vary_paths(load_scenario(args.scenario))))
-                return 0
-            from .montecarlo import main as montecarlo_main
-
-            return int(montecarlo_main(args))
+        # each command's module is imported only when it runs (montecarlo, reproduce are heavy)
+        module = importlib.import_module(f".{_COMMANDS[args.command]}", __name__)
+        return int(module.main(args))
     except MorphquadError as exc:
         print(f"morphquad: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("morphquad: interrupted (Ctrl-C); nothing more was saved", file=sys.stderr)
         return 130
-    return 1
 
 
 if __name__ == "__main__":

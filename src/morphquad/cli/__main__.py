@@ -1,0 +1,7 @@
+"""``python -m morphquad.cli``: the ``morphquad`` command."""
+
+import sys
+
+from . import main
+
+sys.exit(main())
