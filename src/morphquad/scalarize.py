@@ -15,29 +15,39 @@ contiguous ``[N]`` arrays, which XLA fuses into vectorised loops.
 
 The result is the same function: the same operations on the same values, except that sums
 (``reduce_sum``, ``dot_general``) are taken in a pairwise order, so results agree to rounding.
-Operations it does not know (``while``, ``cond``, ``scan``, gathers, random numbers, ...) and
-arrays larger than ``max_size`` are evaluated as they are, on whole arrays.
+Its derivatives are those of the function too: ``custom_jvp``/``custom_vjp`` calls keep their
+rules (their primal body is scalarised, their derivative is the original rule's). Operations
+it does not know (``while``, ``cond``, long scans, gathers, ...), arrays larger than
+``max_size`` and PRNG keys are evaluated as they are, on whole arrays; strict mode
+(:func:`strict`, ``MORPHQUAD_SCALARIZE_STRICT=1``) makes the first two an error on small
+arrays, so that model code cannot lose the speed-up unnoticed.
 """
 
 from __future__ import annotations
 
 import contextlib
+import contextvars
 import functools
-from collections.abc import Callable, Sequence
-from typing import Any
+import os
+from collections.abc import Callable, Iterator, Sequence
+from typing import Any, cast
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 from jax import lax
+from jax.custom_derivatives import SymbolicZero as _SymbolicZero
 from jax.extend import core as jcore
 
 __all__ = [
     "COMPILER_OPTIONS",
     "FAST_COMPILE_OPTIONS",
+    "STRICT_ENV",
+    "ScalarizeFallbackError",
     "jit_with_barriers",
     "scalarize",
     "scan_scalarized",
+    "strict",
 ]
 
 _ELEMENTWISE = frozenset(
@@ -58,12 +68,12 @@ _ELEMENTWISE = frozenset(
         "clamp",
         "conj",
         "copy",
-        "copy_p",
         "cos",
         "cosh",
         "digamma",
         "div",
         "eq",
+        "eq_to",
         "erf",
         "erf_inv",
         "erfc",
@@ -77,11 +87,13 @@ _ELEMENTWISE = frozenset(
         "integer_pow",
         "is_finite",
         "le",
+        "le_to",
         "lgamma",
         "log",
         "log1p",
         "logistic",
         "lt",
+        "lt_to",
         "max",
         "min",
         "mul",
@@ -105,6 +117,7 @@ _ELEMENTWISE = frozenset(
         "sinh",
         "sqrt",
         "square",
+        "stop_gradient",
         "sub",
         "tan",
         "tanh",
@@ -113,22 +126,84 @@ _ELEMENTWISE = frozenset(
         "population_count",
     ]
 )
-_REDUCERS = {
-    "reduce_sum": lax.add_p,
-    "reduce_max": lax.max_p,
-    "reduce_min": lax.min_p,
-    "reduce_prod": lax.mul_p,
-    "reduce_and": lax.and_p,
-    "reduce_or": lax.or_p,
+_REDUCERS: dict[str, Callable[[Any, Any], Any]] = {
+    # the lax functions, not ``prim.bind``: they fill in the primitives' default parameters
+    # (``mul`` has ``out_dtype``, whose absence breaks its transpose rule under ``jax.grad``)
+    "reduce_sum": lax.add,
+    "reduce_max": lax.max,
+    "reduce_min": lax.min,
+    "reduce_prod": lax.mul,
+    "reduce_and": lax.bitwise_and,
+    "reduce_or": lax.bitwise_or,
 }
 _IDENTITY = frozenset({"optimization_barrier", "sharding_constraint"})
-_INLINE = {"pjit": "jaxpr", "jit": "jaxpr", "closed_call": "call_jaxpr", "core_call": "call_jaxpr"}
-_INLINE.update({"custom_jvp_call": "call_jaxpr", "custom_vjp_call": "call_jaxpr"})
-_INLINE.update({"custom_vjp_call_jaxpr": "fun_jaxpr", "remat": "jaxpr", "checkpoint": "jaxpr"})
+_INLINE = {"jit": "jaxpr", "closed_call": "call_jaxpr", "call": "call_jaxpr", "remat2": "jaxpr"}
+"""Call-like primitives evaluated by evaluating their body (name -> parameter holding it).
+``remat2`` (:func:`jax.checkpoint`) is inlined too: that changes what a gradient of the result
+stores, not what it computes. ``custom_jvp_call`` and ``custom_vjp_call`` are not here: their
+derivative rules must survive (:meth:`_Evaluator.custom_derivative`)."""
+_CUSTOM_DERIVATIVES = frozenset({"custom_jvp_call", "custom_vjp_call"})
+_UNROLL_MAX = 8
+"""Scans on small arrays of at most this many steps are unrolled (``jnp.searchsorted`` over
+waypoint times runs ``ceil(log2(n + 1))`` steps); longer ones fall back."""
+
+_FALLBACK_OK: dict[str, str] = {}
+"""Primitives that strict mode (:func:`strict`) lets fall back to whole-array evaluation on
+small operands (name -> why that is acceptable). Empty: every primitive the shipped models use
+on small arrays has a rule (checked by tests/test_scalarize.py in strict mode). Operations on
+large arrays (over ``max_size``) or on extended dtypes (PRNG keys) run whole by design and are
+never reported. Any other primitive on small operands without a rule, or whose rule declines
+(a scan longer than ``_UNROLL_MAX``, a ``while`` loop, a width-changing bitcast), is an error
+in strict mode: it would silently lose the speed-up. Add an entry only with its reason."""
 
 
 class _FallbackError(Exception):
     """A rule declines these operands: evaluate the operation on whole arrays."""
+
+
+class ScalarizeFallbackError(RuntimeError):
+    """Strict mode: an operation on small arrays would be evaluated on whole arrays."""
+
+
+_STRICT: contextvars.ContextVar[bool | None] = contextvars.ContextVar(
+    "morphquad_scalarize_strict", default=None
+)
+STRICT_ENV = "MORPHQUAD_SCALARIZE_STRICT"
+"""Environment variable that turns strict mode on (``1``, ``true``, ``yes``, ``on``) where neither
+:func:`strict` nor ``scalarize(..., strict=...)`` decides; the test suite sets it."""
+
+
+@contextlib.contextmanager
+def strict(enabled: bool = True) -> Iterator[None]:
+    """Within the block, :func:`scalarize` (traced there) raises :class:`ScalarizeFallbackError`
+    when an operation on small arrays has no scalar rule and is not in ``_FALLBACK_OK``.
+
+    Strict mode is checked while tracing; a function already compiled is not traced again.
+    """
+    token = _STRICT.set(bool(enabled))
+    try:
+        yield
+    finally:
+        _STRICT.reset(token)
+
+
+def _strict_now(explicit: bool | None) -> bool:
+    if explicit is not None:
+        return explicit
+    ctx = _STRICT.get()
+    if ctx is not None:
+        return ctx
+    return os.environ.get(STRICT_ENV, "").strip().lower() in ("1", "true", "yes", "on")
+
+
+def _where(eqn: Any) -> str:
+    try:
+        from jax._src import source_info_util as siu
+
+        frame = siu.user_frame(eqn.source_info.traceback)
+        return f" at {frame.file_name}:{frame.start_line}" if frame is not None else ""
+    except (ImportError, AttributeError, TypeError):  # pragma: no cover - JAX internals moved
+        return ""
 
 
 def _source_context(eqn: Any) -> Any:
@@ -158,8 +233,9 @@ def _plain_dtype(aval: Any) -> bool:
 
 
 class _Evaluator:
-    def __init__(self, max_size: int) -> None:
+    def __init__(self, max_size: int, strict: bool = False) -> None:
         self.max_size = max_size
+        self.strict = strict
 
     # -- representation changes ----------------------------------------------------------
     def to_sc(self, v: Any) -> np.ndarray:
@@ -233,9 +309,14 @@ class _Evaluator:
             return self.eval_jaxpr(sub, [], invals)
         if name in _IDENTITY:
             return list(invals)
+        if name in _CUSTOM_DERIVATIVES:
+            return self.custom_derivative(eqn, invals)
         avals_in = [a.aval for a in eqn.invars]
         avals_out = [v.aval for v in eqn.outvars]
-        if all(self.small(a) for a in avals_in + avals_out):
+        all_small = all(self.small(a) for a in avals_in + avals_out)
+        if name == "scan" and all_small and 0 < params["length"] <= _UNROLL_MAX:
+            return self.unroll_scan(eqn, invals)
+        if all_small:
             rule = _RULES.get(name)
             if rule is None and name in _ELEMENTWISE:
                 rule = _elementwise
@@ -247,10 +328,211 @@ class _Evaluator:
                     pass
                 else:
                     return out if eqn.primitive.multiple_results else [out]
+            if self.strict and name not in _FALLBACK_OK:
+                shapes = ", ".join(str(a.str_short()) for a in avals_in)
+                raise ScalarizeFallbackError(
+                    f"scalarize (strict): primitive {name!r} on small operands ({shapes}){_where(eqn)} "
+                    "has no scalar rule and would run on whole arrays, losing the speed-up. "
+                    "Add a rule to _RULES or _ELEMENTWISE in morphquad/scalarize.py, or add the "
+                    f"name to _FALLBACK_OK with the reason; or turn strict mode off ({STRICT_ENV}=0)"
+                )
         # anything else: evaluate on whole arrays
         arrs = [self.to_arr(v, a) for v, a in zip(invals, avals_in, strict=True)]
         out = eqn.primitive.bind(*arrs, **eqn.primitive.get_bind_params(params))
         return list(out) if eqn.primitive.multiple_results else [out]
+
+    def unroll_scan(self, eqn: Any, invals: list[Any]) -> list[Any]:
+        """A short scan on small arrays (``jnp.searchsorted`` is one), unrolled: the same
+        operations in the same order, each step's body scalarised."""
+        p = eqn.params
+        body, nc, nk, n = p["jaxpr"], p["num_consts"], p["num_carry"], p["length"]
+        sc = [self.to_sc(v) for v in invals]
+        consts, carry, xs = sc[:nc], sc[nc : nc + nk], sc[nc + nk :]
+        steps: list[list[np.ndarray]] = [[] for _ in range(n)]
+        for i in reversed(range(n)) if p["reverse"] else range(n):
+            outs = self.eval_jaxpr(
+                body.jaxpr, body.consts, [*consts, *carry, *(x[i, ...] for x in xs)]
+            )
+            outs = [self.to_sc(o) for o in outs]
+            carry, steps[i] = outs[:nk], outs[nk:]
+        ys = [np.stack([steps[i][j] for i in range(n)]) for j in range(len(steps[0]))]
+        return [*carry, *ys]
+
+    # -- custom derivatives ----------------------------------------------------------------
+    def custom_derivative(self, eqn: Any, invals: list[Any]) -> list[Any]:
+        """A ``custom_jvp_call`` / ``custom_vjp_call``: scalarised primal, original rules.
+
+        The call is bound again as a :func:`jax.custom_jvp` / :func:`jax.custom_vjp` function
+        of the scalars of its small operands (large operands stay arrays; constants are closed
+        over, so rules that need constant operands still see them). Its primal is the
+        scalarised body; its derivative is JAX's derivative of the original equation bound
+        whole (``jax.jvp`` / ``jax.vjp`` of it), so the user's rule applies exactly as without
+        scalarisation. Inlining the body instead would differentiate the primal: ``relu`` at 0
+        would get 0.5 instead of 0, and a clipping ``custom_vjp`` would be ignored.
+        """
+        prim, params = eqn.primitive, eqn.params
+        call = params["call_jaxpr"]
+        ins = _Operands([v.aval for v in eqn.invars], self)
+        outs = _Operands(list(call.out_avals), self)
+
+        def whole(*arrs: Any) -> list[Any]:
+            return list(prim.bind(*arrs, **prim.get_bind_params(params)))
+
+        flat_in = ins.flatten(invals)
+        traced = [not _is_const(x) for x in flat_in]
+
+        def merge(args: Sequence[Any], fill: Callable[[Any], Any] = lambda x: x) -> list[Any]:
+            it = iter(args)
+            return [next(it) if t else fill(x) for x, t in zip(flat_in, traced, strict=True)]
+
+        def primal(*args: Any) -> tuple[Any, ...]:
+            res = self.eval_jaxpr(call.jaxpr, call.consts, ins.unflatten(merge(args)))
+            return tuple(outs.typed(outs.flatten(res)))
+
+        args = [x for x, t in zip(flat_in, traced, strict=True) if t]
+        if prim.name == "custom_jvp_call":
+            f = jax.custom_jvp(primal)
+
+            def jvp_rule(primals: Any, tangents: Any) -> Any:
+                xs = ins.arrays(merge(primals))
+                zero = lambda x: np.zeros((), np.result_type(x))  # noqa: E731  (a constant)
+                ts = ins.tangents(merge(tangents, zero))
+                out_p, out_t = jax.jvp(whole, xs, ts)
+                return tuple(outs.typed(outs.flatten(out_p))), tuple(outs.flat_tangents(out_t))
+
+            f.defjvp(jvp_rule)
+            flat_out = f(*args)
+        else:
+            g = jax.custom_vjp(primal)
+
+            def fwd(*args: Any) -> Any:
+                xs = ins.arrays(merge([a.value for a in args]))
+                per_scalar = ins.unflatten(merge([a.perturbed for a in args], lambda _: False))
+                # an operand is differentiated where any of its scalars is perturbed
+                idx = [
+                    i
+                    for i, (p, a) in enumerate(zip(per_scalar, ins.avals, strict=True))
+                    if _differentiable(a) and any(np.ravel(np.asarray(p, dtype=object)))
+                ]
+
+                def part(*d_args: Any) -> list[Any]:
+                    full = list(xs)
+                    for i, v in zip(idx, d_args, strict=True):
+                        full[i] = v
+                    return whole(*full)
+
+                if not idx:  # nothing to differentiate
+                    return tuple(outs.typed(outs.flatten(whole(*xs)))), jax.tree_util.Partial(
+                        functools.partial(_expand, idx, len(xs)), None
+                    )
+                out, vjp_fn = jax.vjp(part, *[xs[i] for i in idx])
+                pullback = jax.tree_util.Partial(functools.partial(_expand, idx, len(xs)), vjp_fn)
+                return tuple(outs.typed(outs.flatten(out))), pullback
+
+            def bwd(pullback: Any, cts: Any) -> Any:
+                cts_in = pullback(outs.cotangents(cts))
+                flat = ins.flat_cotangents(cts_in)
+                return tuple(c for c, t in zip(flat, traced, strict=True) if t)
+
+            g.defvjp(fwd, bwd, symbolic_zeros=True)
+            flat_out = g(*args)
+        return outs.unflatten(list(flat_out))
+
+
+def _differentiable(aval: Any) -> bool:
+    return bool(jnp.issubdtype(aval.dtype, jnp.inexact))
+
+
+def _expand(idx: list[int], n: int, vjp_fn: Any, cts: Any) -> list[Any]:
+    """Cotangents of all ``n`` operands from those of the differentiated ones (``idx``)."""
+    if vjp_fn is None:
+        return [None] * n
+    got = dict(zip(idx, vjp_fn(cts), strict=True))
+    return [got.get(i) for i in range(n)]
+
+
+class _Operands:
+    """The operands (or results) of a custom-derivative call as a flat list: each small one
+    as its scalars (C order), each large one as one array."""
+
+    def __init__(self, avals: list[Any], ev: _Evaluator) -> None:
+        self.avals = avals
+        self.ev = ev
+        self.small = [ev.small(a) for a in avals]
+        self.sizes = [
+            int(np.prod(a.shape, dtype=int)) if s else 1
+            for a, s in zip(avals, self.small, strict=True)
+        ]
+
+    def flatten(self, vals: Sequence[Any]) -> list[Any]:
+        flat: list[Any] = []
+        for v, a, sm in zip(vals, self.avals, self.small, strict=True):
+            if sm:
+                sc = self.ev.to_sc(v)
+                flat.extend(sc[idx] for idx in np.ndindex(a.shape))
+            else:
+                flat.append(self.ev.to_arr(v, a))
+        return flat
+
+    def unflatten(self, flat: Sequence[Any]) -> list[Any]:
+        out: list[Any] = []
+        pos = 0
+        for a, sm, n in zip(self.avals, self.small, self.sizes, strict=True):
+            if sm:
+                arr = np.empty(a.shape, dtype=object)
+                for k, idx in enumerate(np.ndindex(a.shape)):
+                    arr[idx] = flat[pos + k]
+                out.append(arr)
+            else:
+                out.append(flat[pos])
+            pos += n
+        return out
+
+    def typed(self, flat: Sequence[Any]) -> list[Any]:
+        dtypes = [a.dtype for a, n in zip(self.avals, self.sizes, strict=True) for _ in range(n)]
+        return [lax.convert_element_type(x, d) for x, d in zip(flat, dtypes, strict=True)]
+
+    def arrays(self, flat: Sequence[Any]) -> list[Any]:
+        return [self.ev.to_arr(v, a) for v, a in zip(self.unflatten(flat), self.avals, strict=True)]
+
+    def tangents(self, flat: Sequence[Any]) -> list[Any]:
+        """Tangent arrays from per-scalar tangents (float0 zeros for integer operands)."""
+        return [
+            self.ev.to_arr(v, a) if _differentiable(a) else np.zeros(a.shape, jax.dtypes.float0)
+            for v, a in zip(self.unflatten(flat), self.avals, strict=True)
+        ]
+
+    def cotangents(self, flat: Sequence[Any]) -> list[Any]:
+        """Cotangent arrays from per-scalar ones (symbolic zeros made zeros)."""
+        zero = lambda c: np.zeros(c.aval.shape, c.aval.dtype)  # noqa: E731
+        return self.tangents([zero(c) if isinstance(c, _SymbolicZero) else c for c in flat])
+
+    def flat_tangents(self, arrs: Sequence[Any]) -> list[Any]:
+        """Per-scalar tangents (float0 zeros for integer results) from tangent arrays."""
+        flat: list[Any] = []
+        for t, a, sm, n in zip(arrs, self.avals, self.small, self.sizes, strict=True):
+            if not _differentiable(a):
+                shape = () if sm else a.shape
+                flat.extend(np.zeros(shape, jax.dtypes.float0) for _ in range(n))
+            elif sm:
+                sc = self.ev.to_sc(t)
+                flat.extend(lax.convert_element_type(sc[i], a.dtype) for i in np.ndindex(a.shape))
+            else:
+                flat.append(t)
+        return flat
+
+    def flat_cotangents(self, arrs: Sequence[Any]) -> list[Any]:
+        """Per-scalar cotangents (None: zero) from cotangent arrays (None: zero)."""
+        flat: list[Any] = []
+        for c, a, sm, n in zip(arrs, self.avals, self.small, self.sizes, strict=True):
+            if c is None or not _differentiable(a):
+                flat.extend([None] * n)
+            elif sm:
+                sc = self.ev.to_sc(c)
+                flat.extend(lax.convert_element_type(sc[i], a.dtype) for i in np.ndindex(a.shape))
+            else:
+                flat.append(c)
+        return flat
 
 
 # -- rules on object arrays (inputs already object arrays) ----------------------------------
@@ -269,9 +551,9 @@ def _elementwise(prim: Any, xs: list[np.ndarray], params: dict, avals: list[Any]
     return out
 
 
-def _pairwise(prim: Any, items: list[Any]) -> Any:
+def _pairwise(op: Callable[[Any, Any], Any], items: list[Any]) -> Any:
     while len(items) > 1:
-        nxt = [_bind(prim, items[i], items[i + 1]) for i in range(0, len(items) - 1, 2)]
+        nxt = [op(items[i], items[i + 1]) for i in range(0, len(items) - 1, 2)]
         if len(items) % 2:
             nxt.append(items[-1])
         items = nxt
@@ -308,14 +590,10 @@ def _dot_general(prim: Any, xs: list[np.ndarray], params: dict, avals: list[Any]
         for i in np.ndindex(lshape):
             for j in np.ndindex(rshape):
                 terms = [
-                    _bind(
-                        lax.mul_p,
-                        lax.convert_element_type(u, dtype),
-                        lax.convert_element_type(v, dtype),
-                    )
+                    lax.mul(lax.convert_element_type(u, dtype), lax.convert_element_type(v, dtype))
                     for u, v in zip(lm[b + i], rm[b + j], strict=True)
                 ]
-                out[b + i + j] = _pairwise(lax.add_p, terms) if terms else np.zeros((), dtype=dtype)
+                out[b + i + j] = _pairwise(lax.add, terms) if terms else np.zeros((), dtype=dtype)
     return out
 
 
@@ -329,9 +607,10 @@ def _broadcast_in_dim(prim: Any, xs: list[np.ndarray], params: dict, avals: list
 
 
 def _reshape(prim: Any, xs: list[np.ndarray], params: dict, avals: list[Any]) -> Any:
-    if params.get("dimensions") is not None:
-        raise _FallbackError  # a transposing reshape: evaluate it on the whole array
-    return xs[0].reshape(tuple(params["new_sizes"]))
+    x = xs[0]
+    if params.get("dimensions") is not None:  # a transposing reshape: transpose first
+        x = np.transpose(x, params["dimensions"])
+    return x.reshape(tuple(params["new_sizes"])).copy()
 
 
 def _squeeze(prim: Any, xs: list[np.ndarray], params: dict, avals: list[Any]) -> Any:
@@ -361,15 +640,40 @@ def _stack(prim: Any, xs: list[np.ndarray], params: dict, avals: list[Any]) -> A
 
 def _dynamic_slice(prim: Any, xs: list[np.ndarray], params: dict, avals: list[Any]) -> Any:
     x, idx = xs[0], xs[1:]
-    if not all(_is_const(i[()]) for i in idx):
+    for d, (i, k) in enumerate(zip(idx, params["slice_sizes"], strict=True)):
+        n, start = x.shape[d], cast(Any, i[()])
+        if _is_const(start):  # e.g. x[jnp.array(1)]: a plain slice, clamped like XLA's
+            a = min(max(int(np.asarray(start)), 0), n - k)
+            x = np.take(x, range(a, a + k), axis=d)
+            continue
+        # a traced start (x[k]): one select per candidate start and element, exact (and so
+        # its derivative) like XLA's dynamic slice, whose clamping it repeats
+        dt = start.dtype
+        start = lax.clamp(
+            lax.convert_element_type(0, dt), start, lax.convert_element_type(n - k, dt)
+        )
+        out = np.take(x, range(0, k), axis=d)
+        for a in range(1, n - k + 1):
+            hit = lax.eq(start, lax.convert_element_type(a, dt))
+            cand = np.take(x, range(a, a + k), axis=d)
+            new = np.empty(out.shape, dtype=object)
+            for e in np.ndindex(out.shape):
+                new[e] = lax.select_n(hit, *_same_dtype(out[e], cand[e]))
+            out = new
+        x = out
+    return np.asarray(x, dtype=object).copy()
+
+
+def _same_dtype(a: Any, b: Any) -> tuple[Any, Any]:
+    dt = jnp.result_type(a, b)
+    return lax.convert_element_type(a, dt), lax.convert_element_type(b, dt)
+
+
+def _bitcast_convert_type(prim: Any, xs: list[np.ndarray], params: dict, avals: list[Any]) -> Any:
+    (x,) = xs
+    if x.shape != avals[0].shape:  # a change of width adds or removes an axis
         raise _FallbackError
-    # constant start indices (e.g. x[jnp.array(1)]): a plain slice, clamped like XLA's
-    starts = [
-        min(max(int(np.asarray(i[()])), 0), n - k)
-        for i, n, k in zip(idx, x.shape, params["slice_sizes"], strict=True)
-    ]
-    sl = tuple(slice(a, a + k) for a, k in zip(starts, params["slice_sizes"], strict=True))
-    return x[sl].copy()
+    return _elementwise(prim, xs, params, avals)
 
 
 def _rev(prim: Any, xs: list[np.ndarray], params: dict, avals: list[Any]) -> Any:
@@ -405,6 +709,7 @@ _RULES: dict[str, Callable[..., Any]] = {
     "concatenate": _concatenate,
     "stack": _stack,
     "dynamic_slice": _dynamic_slice,
+    "bitcast_convert_type": _bitcast_convert_type,
     "rev": _rev,
     "split": _split,
     "iota": _iota,
@@ -565,7 +870,11 @@ def jit_with_barriers(fun: Callable[..., Any], fast_compile: bool = False) -> Ca
 
 
 def scalarize(
-    fun: Callable[..., Any], max_size: int = 64, materialize: int | None = 12
+    fun: Callable[..., Any],
+    max_size: int = 64,
+    materialize: int | None = 12,
+    *,
+    strict: bool | None = None,
 ) -> Callable[..., Any]:
     """``fun`` evaluated with its arrays of at most ``max_size`` elements split into scalars.
 
@@ -575,13 +884,20 @@ def scalarize(
     once whose expressions cost at least this many operations are kept in memory instead of
     being recomputed in every fused kernel (None: leave fusion to XLA); compile with
     :data:`COMPILER_OPTIONS` for that to take effect.
+
+    ``strict``: raise :class:`ScalarizeFallbackError` (while tracing) when an operation on
+    small arrays has no scalar rule and is not in ``_FALLBACK_OK`` (None: as the enclosing
+    :func:`strict` block says, else the ``MORPHQUAD_SCALARIZE_STRICT`` environment variable).
+
+    Derivatives: ``jax.grad``/``jax.jvp`` of the returned function equal those of ``fun``
+    (to rounding), ``custom_jvp``/``custom_vjp`` rules included.
     """
 
     @functools.wraps(fun)
     def wrapped(*args: Any) -> Any:
         flat, _ = jax.tree_util.tree_flatten(args)
         closed, out_shape = jax.make_jaxpr(fun, return_shape=True)(*args)
-        ev = _Evaluator(max_size)
+        ev = _Evaluator(max_size, _strict_now(strict))
         outvars = closed.jaxpr.outvars
 
         def scalar_fun(*xs: Any) -> list[Any]:
@@ -604,12 +920,15 @@ def scan_scalarized(
     xs: Any,
     max_size: int = 64,
     materialize: int | None = 12,
+    *,
+    strict: bool | None = None,
 ) -> tuple[Any, Any]:
     """``jax.lax.scan(body, init, xs)`` with the carry held as scalars between iterations.
 
     Each carry leaf of at most ``max_size`` elements travels through the loop as its separate
     scalar elements (under ``vmap``: one contiguous ``[N]`` array each), and the body is
-    :func:`scalarize`-d, so no per-iteration stacking or unstacking is compiled.
+    :func:`scalarize`-d, so no per-iteration stacking or unstacking is compiled. ``strict``: as
+    in :func:`scalarize`. Differentiable like :func:`jax.lax.scan`.
     """
     leaves, treedef = jax.tree_util.tree_flatten(init)
     leaves = [jnp.asarray(x) for x in leaves]
@@ -644,6 +963,6 @@ def scan_scalarized(
         ]
         return to_flat(new_leaves), y
 
-    step = scalarize(inner, max_size, materialize)
+    step = scalarize(inner, max_size, materialize, strict=strict)
     final, ys = lax.scan(step, to_flat(leaves), xs)
     return from_flat(final), ys
