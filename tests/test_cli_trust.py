@@ -252,7 +252,7 @@ def test_log_size_estimate_counts_what_run_model_logs():
 
     sc = mq.load_scenario("paper-external").replace(duration=0.01)  # one ESO monitor
     logs, _, _ = jax.eval_shape(run_model, build_model(sc), jax.random.PRNGKey(0))
-    per_sample = sum(math.prod(v.shape[1:]) for v in logs.values())
+    per_sample = sum(math.prod(v.shape[1:]) for v in jax.tree_util.tree_leaves(logs))
     assert per_sample == LOG_VALUES_PER_SAMPLE + LOG_VALUES_PER_MONITOR
     assert isinstance(sc, Scenario)
 

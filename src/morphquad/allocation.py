@@ -16,7 +16,8 @@ The paper's Eq. 12 with unsigned distances and a fixed sign pattern is ``rows="p
 
 from __future__ import annotations
 
-from typing import Literal
+import abc
+from typing import Literal, final
 
 import equinox as eqx
 import jax
@@ -29,8 +30,13 @@ from .airframe import require_airframe as _check_airframe
 from .errors import AllocationError, ConfigError
 
 __all__ = [
+    "ALLOCATORS",
     "SINGULAR_TOL",
+    "AbstractAllocator",
     "AllocationResult",
+    "PrioritizedAllocator",
+    "UnboundedAllocator",
+    "allocator_from_name",
     "allocate",
     "effectiveness_matrix",
     "hover_speeds",
@@ -311,6 +317,89 @@ def allocate(
             "angles. Fix: avoid this shape or move the hinges off the body centre."
         )
     return out
+
+
+class AbstractAllocator(eqx.Module):
+    """The controller's allocator slot (:attr:`morphquad.controllers.CascadeController.allocator`).
+
+    Rules:
+
+    1. ``allocator(airframe, arm_angles, wrench, matrix)`` returns an :class:`AllocationResult`
+       for the requested wrench ``[f (N), tau_x, tau_y, tau_z (N m)]`` at the arm angles
+       ``theta_i`` (rad); ``matrix``, if given, is the effectiveness matrix ``M`` at those
+       angles (the caller chooses its rows).
+    2. It never raises under ``jit``: a singular matrix is reported in ``singular``.
+    3. It is pure and jit-, vmap- and grad-able.
+    """
+
+    @abc.abstractmethod
+    def __call__(
+        self,
+        airframe: Airframe,
+        arm_angles: ArrayLike,
+        wrench: ArrayLike,
+        matrix: ArrayLike | None = None,
+    ) -> AllocationResult:
+        """Rotor speeds for ``wrench``."""
+
+
+@final
+class PrioritizedAllocator(AbstractAllocator):
+    """:func:`allocate` with ``strategy="prioritized"``: thrust, then roll/pitch, then yaw."""
+
+    def __call__(
+        self,
+        airframe: Airframe,
+        arm_angles: ArrayLike,
+        wrench: ArrayLike,
+        matrix: ArrayLike | None = None,
+    ) -> AllocationResult:
+        return allocate(
+            airframe,
+            arm_angles,
+            wrench,
+            strategy="prioritized",
+            matrix=matrix,
+            raise_on_singular=False,
+        )
+
+
+@final
+class UnboundedAllocator(AbstractAllocator):
+    """:func:`allocate` with ``strategy="unbounded"``: the paper's ``Omega = M^-1 F`` (Eq. 15)."""
+
+    def __call__(
+        self,
+        airframe: Airframe,
+        arm_angles: ArrayLike,
+        wrench: ArrayLike,
+        matrix: ArrayLike | None = None,
+    ) -> AllocationResult:
+        return allocate(
+            airframe,
+            arm_angles,
+            wrench,
+            strategy="unbounded",
+            matrix=matrix,
+            raise_on_singular=False,
+        )
+
+
+ALLOCATORS: dict[str, type[AbstractAllocator]] = {
+    "prioritized": PrioritizedAllocator,
+    "unbounded": UnboundedAllocator,
+}
+"""Allocators by the name of :attr:`ControllerConfig.allocation <morphquad.config.ControllerConfig>`."""
+
+
+def allocator_from_name(name: str) -> AbstractAllocator:
+    """The allocator named ``name`` (a key of :data:`ALLOCATORS`)."""
+    try:
+        return ALLOCATORS[name]()
+    except KeyError:
+        raise ConfigError(
+            "allocation", name, "one of " + ", ".join(map(repr, ALLOCATORS))
+        ) from None
 
 
 def hover_speeds(airframe: Airframe, arm_angles: ArrayLike, gravity: float = 9.81) -> Array:

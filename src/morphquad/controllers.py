@@ -23,7 +23,7 @@ import jax.numpy as jnp
 from jax import Array
 
 from .airframe import Airframe, effectiveness_matrix, mass_properties
-from .allocation import AllocationResult, allocate
+from .allocation import AbstractAllocator, AllocationResult, PrioritizedAllocator
 from .frames import wrap_angle
 from .observers import AbstractObserver, Estimate
 from .plant import GRAVITY
@@ -273,7 +273,10 @@ class CascadeController(eqx.Module):
         mapping: ``"exact"`` or ``"small_angle"`` acceleration-to-attitude mapping (C13).
         max_tilt: tilt limit of the thrust direction (rad).
         max_thrust_fraction: thrust limit as a fraction of ``4 c_t omega_max^2``.
-        allocation_strategy, allocation_rows: see :func:`morphquad.allocation.allocate`.
+        allocator: the allocator slot (:class:`~morphquad.allocation.AbstractAllocator`),
+            default :class:`~morphquad.allocation.PrioritizedAllocator`.
+        allocation_rows: rows of the effectiveness matrix the allocator is given, see
+            :func:`morphquad.airframe.effectiveness_matrix`.
         gravity: m/s^2; :func:`~morphquad.sim.build_model` passes the plant's
             (:attr:`PlantOptions.gravity`), so the thrust feed-forward matches the world.
     """
@@ -288,9 +291,7 @@ class CascadeController(eqx.Module):
     mapping: Literal["exact", "small_angle"] = eqx.field(static=True, default="exact")
     max_tilt: float = eqx.field(static=True, default=0.6)
     max_thrust_fraction: float = eqx.field(static=True, default=0.95)
-    allocation_strategy: Literal["prioritized", "unbounded"] = eqx.field(
-        static=True, default="prioritized"
-    )
+    allocator: AbstractAllocator = eqx.field(default_factory=PrioritizedAllocator)
     allocation_rows: Literal["signed", "paper"] = eqx.field(static=True, default="signed")
     gravity: float = eqx.field(static=True, default=GRAVITY)
 
@@ -355,15 +356,7 @@ class CascadeController(eqx.Module):
         wrench = jnp.concatenate([thrust[None], jnp.stack(tau)])
         m = effectiveness_matrix(af, meas.arm_angle, cog=mp.cog, rows=self.allocation_rows)
         with jax.named_scope("allocation"):
-            alloc = allocate(
-                af,
-                meas.arm_angle,
-                wrench,
-                strategy=self.allocation_strategy,
-                rows=self.allocation_rows,
-                matrix=m,
-                raise_on_singular=False,
-            )
+            alloc = self.allocator(af, meas.arm_angle, wrench, matrix=m)
         cmd = alloc.rotor_speed
         # Input applied over the next sample: with rotor lag, the modelled speeds at mid-sample
         # (NOTES.md section 5), else the commands themselves.

@@ -31,6 +31,8 @@ angle accelerations.
 
 from __future__ import annotations
 
+from typing import Literal
+
 import equinox as eqx
 import jax
 import jax.numpy as jnp
@@ -91,6 +93,10 @@ class PlantInput(eqx.Module):
         return PlantInput(rotor_command, rate, z3, z3, z3)
 
 
+IntegratorKind = Literal["rk4", "semi_implicit_euler"]
+"""Names of the integrators (:mod:`morphquad.integrators`), the scenario's ``[plant] integrator``."""
+
+
 class PlantOptions(eqx.Module):
     """Static modelling options of the plant.
 
@@ -98,11 +104,15 @@ class PlantOptions(eqx.Module):
         inertia_rate: include ``-J' omega`` (default True; False is the paper's Eq. 2, C8).
         internal_momentum: include the arms' own angular momentum ``H_a`` (default False).
         gravity: gravitational acceleration (m/s^2).
+        integrator: the integrator :func:`~morphquad.sim.build_model` puts in the model's
+            slot (:mod:`morphquad.integrators`): ``"rk4"`` (default) or
+            ``"semi_implicit_euler"`` (first order, cheaper: large RL batches).
     """
 
     inertia_rate: bool = eqx.field(static=True, default=True)
     internal_momentum: bool = eqx.field(static=True, default=False)
     gravity: float = eqx.field(static=True, default=GRAVITY)
+    integrator: IntegratorKind = eqx.field(static=True, default="rk4")
 
 
 DEFAULT_OPTIONS = PlantOptions()

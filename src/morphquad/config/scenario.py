@@ -19,6 +19,7 @@ import numpy as np
 from jax.typing import ArrayLike
 
 from ..airframe import Airframe
+from ..allocation import AbstractAllocator, allocator_from_name
 from ..controllers import (
     AbstractChannelController,
     ADRCChannel,
@@ -29,7 +30,7 @@ from ..disturbances import DEFAULT_DRAG_COEFFS, ChannelDisturbance, ForceTorque,
 from ..errors import ConfigError
 from ..morphing import AbstractMorphSchedule
 from ..observers import ESO, AbstractObserver, GPIObserver, NonlinearESO, paper_gains
-from ..plant import GRAVITY, PlantOptions
+from ..plant import GRAVITY, IntegratorKind, PlantOptions
 from ..references import AbstractReference
 from . import validators as v
 
@@ -142,7 +143,8 @@ class ControllerConfig:
         rate_source: ``"measured"`` or ``"observer"`` rate for e' (C14).
         mapping: ``"exact"`` or ``"small_angle"`` (C13).
         max_tilt_deg: tilt limit (deg), in (0, 90).
-        allocation: ``"prioritized"`` or ``"unbounded"`` (C12); ``allocation_rows``
+        allocation: ``"prioritized"`` or ``"unbounded"`` (C12), or an
+            :class:`~morphquad.allocation.AbstractAllocator` instance; ``allocation_rows``
             ``"signed"`` or ``"paper"`` (C11).
         monitors: passive observers run on every attitude channel beside the controller's, fed
             the same measurements and applied inputs (e.g. an ESO to compare with the GPI).
@@ -165,7 +167,7 @@ class ControllerConfig:
     rate_source: RateSource = "measured"
     mapping: Mapping = "exact"
     max_tilt_deg: float = 35.0
-    allocation: AllocationKind = "prioritized"
+    allocation: AllocationKind | AbstractAllocator = "prioritized"
     allocation_rows: AllocationRows = "signed"
     monitors: tuple[ObserverConfig, ...] = ()
 
@@ -194,7 +196,8 @@ class ControllerConfig:
         v.check_choice(self.b_mode, f"{c}.b_mode", BMode)
         v.check_choice(self.rate_source, f"{c}.rate_source", RateSource)
         v.check_choice(self.mapping, f"{c}.mapping", Mapping)
-        v.check_choice(self.allocation, f"{c}.allocation", AllocationKind)
+        if not isinstance(self.allocation, AbstractAllocator):
+            v.check_choice(self.allocation, f"{c}.allocation", AllocationKind)
         v.check_choice(self.allocation_rows, f"{c}.allocation_rows", AllocationRows)
         if not isinstance(self.monitors, tuple) or not all(
             isinstance(m, ObserverConfig) for m in self.monitors
@@ -234,7 +237,9 @@ class ControllerConfig:
             b_mode=self.b_mode,
             mapping=self.mapping,
             max_tilt=float(np.deg2rad(self.max_tilt_deg)),
-            allocation_strategy=self.allocation,
+            allocator=self.allocation
+            if isinstance(self.allocation, AbstractAllocator)
+            else allocator_from_name(self.allocation),
             allocation_rows=self.allocation_rows,
             gravity=float(gravity),
         )
@@ -363,7 +368,7 @@ class Scenario:
             ``controller_airframe`` is given).
         duration: simulated time (s). dt: control and plant sample time (s), in (0, 0.05]
             and at most ``duration``.
-        plant_substeps: RK4 steps per control sample.
+        plant_substeps: integrator steps per control sample (``plant.integrator``).
         initial: initial state; the arms start at ``morph(0)``.
         reference: position/yaw reference.
         morph: arm-angle command schedule (the servo follows it within its limits); its angles
@@ -411,6 +416,7 @@ class Scenario:
         v.check_int(self.seed, "seed", 0)
         v.check_vector(self.drag_coeffs, "drag_coeffs", 3, v.NONNEG, unit="N s/m")
         v.check_number(self.plant.gravity, "plant.gravity", v.POSITIVE, unit="m/s^2")
+        v.check_choice(self.plant.integrator, "plant.integrator", IntegratorKind)
         for name, cls in (
             ("initial", InitialConditions),
             ("controller", ControllerConfig),

@@ -21,7 +21,7 @@ from ..config.validators import check_int
 from ..errors import ConfigError, ExitStatus
 from ..frames import wrap_angle
 from ..scalarize import jit_with_barriers, scan_scalarized
-from ..sim import AbstractAccumulator, Scenario, SimModel, build_model, run_model
+from ..sim import AbstractAccumulator, Scenario, SimLog, SimModel, build_model, run_model
 from .vary import (
     VaryLike,
     VarySpec,
@@ -70,14 +70,12 @@ class SummaryAccumulator(AbstractAccumulator):
         z = jnp.zeros((), float)
         return {"n": z, "pos2": z, "pos2_max": z, "att2": z, "est2": z, "sat": z}
 
-    def update(
-        self, state: dict[str, jax.Array], log: dict[str, jax.Array], alive: jax.Array
-    ) -> Any:
+    def update(self, state: dict[str, jax.Array], log: SimLog, alive: jax.Array) -> Any:
         w = alive.astype(float)
-        pos2 = jnp.sum((log["pos_w"] - log["pos_ref"]) ** 2)
-        att2 = jnp.sum(wrap_angle(log["euler"] - log["attitude_sp"]) ** 2)
-        est2 = jnp.sum((log["est_f"] - log["f_true"] - log["d_ext"]) ** 2)
-        sat = jnp.any(log["saturated"]).astype(float)
+        pos2 = jnp.sum((log.pos_w - log.pos_ref) ** 2)
+        att2 = jnp.sum(wrap_angle(log.euler - log.attitude_sp) ** 2)
+        est2 = jnp.sum((log.est_f - log.f_true - log.d_ext) ** 2)
+        sat = jnp.any(log.saturated).astype(float)
         return {
             "n": state["n"] + w,
             "pos2": state["pos2"] + w * pos2,
@@ -300,7 +298,7 @@ def compute_chunk(
         res["metrics"] = {k: v[:n] for k, v in _finish(out, scenario.dt).items()}
         res["logs"] = None
     else:
-        logs = {k: np.asarray(v)[:n] for k, v in out.items()}
+        logs = {k: np.asarray(v)[:n] for k, v in out.to_dict().items()}
         per = [
             metrics_from_logs({k: v[j] for k, v in logs.items()}, step_end[j], scenario.dt)
             for j in range(n)

@@ -21,7 +21,7 @@ from ..config.scenario import (
     Scenario,
     SensorNoise,
 )
-from ..config.validators import NONNEG, check_number
+from ..config.validators import NONNEG, check_choice, check_number
 from ..disturbances import (
     DEFAULT_DRAG_COEFFS,
     AbstractSignal,
@@ -33,7 +33,7 @@ from ..disturbances import (
 )
 from ..errors import ConfigError, unknown_key_error
 from ..morphing import AbstractMorphSchedule, schedule_from_config
-from ..plant import PlantOptions
+from ..plant import IntegratorKind, PlantOptions
 from ..references import AbstractReference, Circle, Setpoints, Waypoints
 from .schema import (
     _CONTROLLER,
@@ -236,6 +236,9 @@ def _plant(cfg: Any, source: str | None) -> PlantOptions:
         gravity=_number(
             c.get("gravity", d.gravity), f"{sec}.gravity", source, positive=True, unit="m/s^2"
         ),
+        integrator=check_choice(
+            c.get("integrator", d.integrator), f"{sec}.integrator", IntegratorKind, source
+        ),  # type: ignore[arg-type]
     )
 
 

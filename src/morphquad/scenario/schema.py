@@ -61,7 +61,7 @@ _REFERENCE = {
 }
 _NOISE = ("position_m", "velocity_m_s", "angle_deg", "rate_deg_s")
 _LIMITS = ("position_m", "speed_m_s", "rate_rad_s", "tilt_deg")
-_PLANT = ("inertia_rate", "internal_momentum", "gravity")
+_PLANT = ("inertia_rate", "internal_momentum", "gravity", "integrator")
 _OBSERVER = (
     "kind",
     "extended_states",
