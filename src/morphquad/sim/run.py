@@ -106,7 +106,8 @@ def _sample(
     new = stages.integrate(model, s, inp, tr.deriv)
     alive = carry.status == _SUCCESS
     with jax.named_scope("status"):
-        status = jnp.where(alive, stages.status(model, new), carry.status)
+        singular = cmd.out.allocation.singular
+        status = jnp.where(alive, stages.status(model, new, singular), carry.status)
     ended_now = alive & (status != _SUCCESS)
 
     def keep(a: Any, b: Any) -> Any:  # the state is frozen once the run has ended

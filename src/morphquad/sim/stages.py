@@ -14,7 +14,8 @@
 5. :func:`truth`: the plant's derivative at the start of the sample and the true lumped
    disturbance ``f_true = x2' - b u - d`` of each attitude channel;
 6. :func:`integrate`: ``substeps`` steps of the model's integrator, the rotor commands held;
-7. :func:`status`: the :class:`~morphquad.errors.ExitStatus` code of the new state.
+7. :func:`status`: the :class:`~morphquad.errors.ExitStatus` code of the new state and the
+   sample's allocation.
 
 Every stage takes the :class:`~morphquad.sim.SimModel` first; replace one with
 ``DEFAULT_STAGES._replace(measure=my_measure)`` and pass ``stages=`` to ``run_model``.
@@ -232,10 +233,12 @@ def integrate(model: SimModel, state: PlantState, inp: PlantInput, deriv: PlantS
     return new
 
 
-def status(model: SimModel, state: PlantState) -> Array:
-    """:class:`~morphquad.errors.ExitStatus` code of ``state``: NAN if any value is not finite,
-    DIVERGED past a :class:`~morphquad.config.scenario.DivergenceLimits` (position m, speed m/s,
-    body rate rad/s, tilt of the body z axis from the world z axis deg), else SUCCESS."""
+def status(model: SimModel, state: PlantState, singular: Array) -> Array:
+    """:class:`~morphquad.errors.ExitStatus` code after a sample: NAN if any value of ``state``
+    is not finite, DIVERGED past a :class:`~morphquad.config.scenario.DivergenceLimits`
+    (position m, speed m/s, body rate rad/s, tilt of the body z axis from the world z axis
+    deg), SINGULAR_ALLOCATION if the sample's allocation matrix was singular (``singular``,
+    bool, from :class:`~morphquad.allocation.AllocationResult`), else SUCCESS."""
     limits = model.limits
     leaves = jax.tree_util.tree_leaves(state)
     finite = jnp.all(jnp.stack([jnp.all(jnp.isfinite(x)) for x in leaves]))
@@ -246,11 +249,8 @@ def status(model: SimModel, state: PlantState) -> Array:
         | (jnp.linalg.norm(state.omega_b) > limits.rate)
         | (tilt_cos < np.cos(np.deg2rad(limits.tilt_deg)))
     )
-    return jnp.where(
-        ~finite,
-        ExitStatus.NAN.code,
-        jnp.where(out, ExitStatus.DIVERGED.code, ExitStatus.SUCCESS.code),
-    )
+    ok = jnp.where(singular, ExitStatus.SINGULAR_ALLOCATION.code, ExitStatus.SUCCESS.code)
+    return jnp.where(~finite, ExitStatus.NAN.code, jnp.where(out, ExitStatus.DIVERGED.code, ok))
 
 
 class Stages(NamedTuple):
@@ -265,7 +265,7 @@ class Stages(NamedTuple):
     environment: Callable[[SimModel, PlantState, Array, Array | None], Environment] = environment
     truth: Callable[[SimModel, PlantState, PlantInput, Array], Truth] = truth
     integrate: Callable[[SimModel, PlantState, PlantInput, PlantState], PlantState] = integrate
-    status: Callable[[SimModel, PlantState], Array] = status
+    status: Callable[[SimModel, PlantState, Array], Array] = status
 
 
 DEFAULT_STAGES = Stages()
