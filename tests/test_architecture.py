@@ -131,9 +131,9 @@ def _cycles(graph: dict[str, set[str]]) -> list[list[str]]:
 
 
 def _same_subpackage(a: str, b: str) -> bool:
-    """Both modules inside one subpackage of morphquad (``morphquad.x.*``)."""
+    """Both modules inside one subpackage of morphquad (``morphquad.x`` or ``morphquad.x.*``)."""
     pa, pb = a.split("."), b.split(".")
-    return len(pa) > 2 and len(pb) > 2 and pa[1] == pb[1]
+    return len(pa) > 1 and len(pb) > 1 and pa[1] == pb[1]
 
 
 def test_the_parser_sees_the_package():
@@ -147,6 +147,14 @@ def test_the_parser_sees_the_package():
 
 def test_no_import_cycle():
     assert _cycles(_graph()) == []
+
+
+def test_same_subpackage():
+    assert _same_subpackage("morphquad.sim", "morphquad.sim.run")  # a package and its modules
+    assert _same_subpackage("morphquad.montecarlo.batch", "morphquad.montecarlo.vary")
+    assert not _same_subpackage("morphquad.montecarlo.vary", "morphquad.config.validators")
+    assert not _same_subpackage("morphquad.plant", "morphquad.allocation")
+    assert not _same_subpackage("morphquad", "morphquad.sim")
 
 
 def test_the_cycle_finder_finds_cycles():

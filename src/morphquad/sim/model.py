@@ -64,7 +64,7 @@ def build_model(scenario: Scenario) -> SimModel:
 
     af = scenario.airframe if scenario.airframe is not None else load_airframe("default")
     ctrl_af = scenario.controller_airframe if scenario.controller_airframe is not None else af
-    f = jnp.float64
+    f = float  # JAX's default float: float64 with jax_enable_x64, else float32
     return SimModel(
         airframe=af,
         controller=scenario.controller.build(ctrl_af, scenario.dt, scenario.plant.gravity),
