@@ -28,11 +28,13 @@ from pathlib import Path
 import jax
 import numpy as np
 
-import morphquad  # noqa: F401  (float64)
-from morphquad.disturbances import ChannelDisturbance, Sine
-from morphquad.montecarlo import compute_chunk, simulate_batch
-from morphquad.morphing import paper_schedule
-from morphquad.sim import Scenario, _run_jit, build_model
+# the recorded results are float64: chosen before any array is built (morphquad leaves it alone)
+jax.config.update("jax_enable_x64", True)
+
+from morphquad.disturbances import ChannelDisturbance, Sine  # noqa: E402
+from morphquad.montecarlo import compute_chunk, simulate_batch  # noqa: E402
+from morphquad.morphing import paper_schedule  # noqa: E402
+from morphquad.sim import Scenario, _run_jit, build_model  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
 
