@@ -19,6 +19,12 @@ import morphquad as mq  # noqa: E402
 # hermetic (tests/test_cli_cache.py checks the cache itself in a temporary folder).
 os.environ.setdefault("MORPHQUAD_CACHE_DIR", "off")
 
+# --- morphquad.scalarize strict mode (issue 10) ---
+# An operation of model code on small arrays that would fall back to whole-array evaluation
+# (losing the scalarised layout's speed-up) fails the suite instead of passing silently.
+os.environ.setdefault("MORPHQUAD_SCALARIZE_STRICT", "1")
+# --- end scalarize strict mode ---
+
 # Small example counts keep the suite fast on two cores; deadline=None because the first
 # example of each test pays for jit compilation.
 settings.register_profile("morphquad", max_examples=25, deadline=None, derandomize=True)

@@ -2,7 +2,12 @@
 
 Reference of every test: the same function evaluated by JAX directly (an independent
 evaluation path: no object arrays, XLA's own dot/reduce kernels). Sums are reassociated
-(pairwise), so agreement is to rounding (rtol 1e-13), not bitwise.
+(pairwise), so agreement is to rounding (rtol 1e-13), not bitwise. Derivatives: the same
+function differentiated by JAX directly, exact values where the rule gives them (relu at 0,
+a clipping custom_vjp), and central finite differences for the Monte-Carlo gradient.
+
+The suite runs in strict mode (tests/conftest.py sets MORPHQUAD_SCALARIZE_STRICT=1): a model
+operation that would fall back to whole arrays fails these tests.
 """
 
 from __future__ import annotations
@@ -15,12 +20,21 @@ import numpy as np
 import pytest
 
 import morphquad.montecarlo.batch as batch_mod
+import morphquad.scalarize as scalarize_mod
 from morphquad.errors import ConfigError
 from morphquad.montecarlo import run_study, scenario_for_run, simulate_batch
+from morphquad.montecarlo.batch import batch_run
 from morphquad.observers import GPIObserver
-from morphquad.scalarize import COMPILER_OPTIONS, jit_with_barriers, scalarize, scan_scalarized
+from morphquad.scalarize import (
+    COMPILER_OPTIONS,
+    ScalarizeFallbackError,
+    jit_with_barriers,
+    scalarize,
+    scan_scalarized,
+    strict,
+)
 from morphquad.scenario import load_scenario
-from morphquad.sim import simulate
+from morphquad.sim import build_model, simulate
 from test_montecarlo import ATOL, RTOL, SCENARIO, SEED, VARY
 
 RNG = np.random.default_rng(0)
@@ -63,6 +77,19 @@ CASES = {
     "constant_index": (lambda v: v[jnp.array(1)] + v[-1], (V3,)),
     "transposing_reshape": (lambda a: jax.lax.reshape(a, (4, 4), dimensions=(1, 0)) * 2.0, (A4,)),
     "traced_index": (lambda v, k: v[k] * 2.0, (V3, jnp.array(2))),
+    "traced_slice_clamped": (
+        lambda a, k: (jax.lax.dynamic_slice(a, (k, k - 1), (2, 3)), a[k + 5]),
+        (A4, jnp.array(1)),
+    ),
+    "searchsorted": (
+        lambda v, t: jnp.searchsorted(v, t, side="right"),  # a short scan, unrolled
+        (jnp.sort(V3), jnp.asarray(0.1)),
+    ),
+    "bitcast": (lambda v: jax.lax.bitcast_convert_type(v, jnp.int64) % 7, (V3,)),
+    "custom_derivatives": (
+        lambda v: (jax.nn.relu(v), jax.nn.softplus(v) @ A3, jax.nn.logsumexp(v)),
+        (V3,),
+    ),
     "while_loop": (
         lambda v: jax.lax.while_loop(lambda c: c[0] < 3, lambda c: (c[0] + 1, c[1] * v), (0, v)),
         (V3,),
@@ -72,11 +99,16 @@ CASES = {
 }
 
 
+FALLS_BACK = {"while_loop"}
+"""Cases with an operation on small arrays that runs whole (strict mode refuses them)."""
+
+
 @pytest.mark.parametrize("name", sorted(CASES))
 def test_scalarized_equals_direct(name):
     fun, args = CASES[name]
     expected = fun(*args)
-    got = jax.jit(scalarize(fun), compiler_options=COMPILER_OPTIONS)(*args)
+    sfun = scalarize(fun, strict=False if name in FALLS_BACK else None)
+    got = jax.jit(sfun, compiler_options=COMPILER_OPTIONS)(*args)
     for e, g in zip(
         jax.tree_util.tree_leaves(expected), jax.tree_util.tree_leaves(got), strict=True
     ):
@@ -187,3 +219,179 @@ def test_layout_policy_and_bad_layout(tmp_path):
     run_study(sc, 2, tmp_path, max_chunks=0, layout="array", figures=False, progress=False)
     with pytest.raises(ConfigError, match="another study.*layout"):
         run_study(sc, 2, tmp_path, max_chunks=0, layout="scalar", figures=False, progress=False)
+
+
+# -- derivatives --------------------------------------------------------------------------------
+
+
+@jax.custom_vjp
+def _clipped_identity(x):
+    return x
+
+
+_clipped_identity.defvjp(lambda x: (x, None), lambda _, g: (jnp.clip(g, -0.1, 0.1),))
+
+
+@pytest.mark.parametrize("materialize", [12, None])
+def test_custom_jvp_rule_survives(materialize):
+    # relu's custom_jvp gives 0 at 0; differentiating its primal max(x, 0) would give 0.5
+    fun = lambda x: jax.nn.relu(x).sum()  # noqa: E731
+    sfun = scalarize(fun, materialize=materialize)
+    x0 = jnp.zeros(3)
+    np.testing.assert_array_equal(jax.grad(sfun)(x0), np.zeros(3))
+    np.testing.assert_array_equal(jax.jit(jax.grad(sfun))(x0), np.zeros(3))
+    t = jnp.array([1.0, -2.0, 0.5])
+    for x in (x0, jnp.array([0.3, -0.2, 0.0])):
+        (p, d), (sp, sd) = jax.jvp(fun, (x,), (t,)), jax.jvp(sfun, (x,), (t,))
+        np.testing.assert_array_equal([sp, sd], [p, d])
+        np.testing.assert_array_equal(jax.grad(sfun)(x), jax.grad(fun)(x))
+
+
+@pytest.mark.parametrize("materialize", [12, None])
+def test_custom_vjp_rule_survives(materialize):
+    # the backward pass clips the cotangent 3 to 0.1; the primal (identity) would give 3
+    fun = lambda x: (3.0 * _clipped_identity(x)).sum()  # noqa: E731
+    sfun = scalarize(fun, materialize=materialize)
+    np.testing.assert_array_equal(jax.grad(sfun)(jnp.zeros(3)), np.full(3, 0.1))
+    np.testing.assert_array_equal(jax.jit(jax.grad(sfun))(V3), np.full(3, 0.1))
+    with pytest.raises(TypeError, match="custom_vjp"):  # as for the plain function
+        jax.jvp(sfun, (V3,), (V3,))
+
+
+def test_derivatives_of_a_mixed_function_under_vmap():
+    def fun(x):
+        y = jnp.sin(jax.nn.relu(x - 0.1) * jax.nn.softplus(x)) @ A3 @ x
+        return y + jax.nn.logsumexp(x) + jnp.sum(_clipped_identity(x * x) ** 2)
+
+    xs = jnp.asarray(RNG.normal(size=(4, 3)))
+    grad = lambda f: jax.jit(jax.vmap(jax.grad(f)))  # noqa: E731
+    np.testing.assert_allclose(grad(scalarize(fun))(xs), grad(fun)(xs), rtol=1e-13, atol=1e-15)
+    smooth = lambda x: jnp.sin(x) @ A3 @ jax.nn.softplus(x)  # noqa: E731
+    np.testing.assert_allclose(
+        jax.hessian(scalarize(smooth))(V3), jax.hessian(smooth)(V3), rtol=1e-13, atol=1e-15
+    )
+
+
+def test_derivatives_through_scan_scalarized():
+    def body(c, y):
+        return c * 0.9 + jax.nn.relu(c - y) + _clipped_identity(c) * y, jnp.sum(c**2)
+
+    def smooth_body(c, y):
+        return c * 0.9 + jax.nn.relu(c - y), jnp.sum(c**2)
+
+    def run(c0, scan, body=body):
+        final, ys = scan(body, c0, jnp.linspace(0.0, 1.0, 20))
+        return final.sum() + ys.sum()
+
+    c0 = jnp.array([0.2, 0.0, -0.3])
+    ref = jax.grad(run)(c0, jax.lax.scan)
+    np.testing.assert_allclose(jax.grad(run)(c0, scan_scalarized), ref, rtol=1e-13)
+    t = jnp.array([1.0, -1.0, 0.5])
+    ref_p, ref_t = jax.jvp(lambda c: run(c, jax.lax.scan, smooth_body), (c0,), (t,))
+    p, d = jax.jvp(lambda c: run(c, scan_scalarized, smooth_body), (c0,), (t,))
+    np.testing.assert_allclose([p, d], [ref_p, ref_t], rtol=1e-13)
+
+
+# -- strict mode, rule tables, layout policy ----------------------------------------------------
+
+
+def test_strict_mode_refuses_an_unlisted_fallback(monkeypatch):
+    fun, args = CASES["while_loop"]
+    with pytest.raises(ScalarizeFallbackError, match="'while'.*_FALLBACK_OK"):
+        jax.make_jaxpr(scalarize(fun, strict=True))(*args)
+    with strict(False):  # the context decides where the call does not
+        jax.make_jaxpr(scalarize(fun))(*args)
+        with strict(), pytest.raises(ScalarizeFallbackError):
+            jax.make_jaxpr(scalarize(fun))(*args)
+    monkeypatch.setenv(scalarize_mod.STRICT_ENV, "0")  # and the environment where neither does
+    jax.make_jaxpr(scalarize(fun))(*args)
+    monkeypatch.setenv(scalarize_mod.STRICT_ENV, "1")
+    with pytest.raises(ScalarizeFallbackError):
+        jax.make_jaxpr(scalarize(fun))(*args)
+    # a long scan on small arrays is not unrolled: a fallback too
+    long_scan = lambda v: jax.lax.scan(lambda c, _: (c * v, None), v, None, length=20)[0]  # noqa: E731
+    with pytest.raises(ScalarizeFallbackError, match="'scan'"):
+        jax.make_jaxpr(scalarize(long_scan))(V3)
+
+
+@pytest.mark.parametrize("which", ["montecarlo", "gusty", "lagged-hover", "custom", "paper-morph"])
+def test_models_pass_strict_mode(which):
+    # tracing only (no compile): every operation of the scalarised model on small arrays has a
+    # rule; features: waypoints/searchsorted (montecarlo), wind and noise (gusty), rotor lag,
+    # monitors and body-frame force/torque (custom), morphing (paper-morph)
+    sc = {"montecarlo": SCENARIO, "custom": _custom_scenario()}.get(which) or load_scenario(which)
+    model = build_model(sc.replace(duration=0.01))
+    keys = jax.vmap(jax.random.PRNGKey)(jnp.arange(2))
+    with strict():
+        jax.make_jaxpr(
+            lambda m: batch_run(model, lambda x: x.airframe.body_mass, m, keys, layout="scalar")
+        )(jnp.full(2, model.airframe.body_mass))
+
+
+def _installed_primitive_names() -> set[str]:
+    from jax.extend import core as jcore
+    from jax.extend.core import primitives
+
+    mods = (primitives, jax.lax)
+    return {v.name for m in mods for v in vars(m).values() if isinstance(v, jcore.Primitive)}
+
+
+def test_rule_table_names_exist_in_the_installed_jax():
+    # a renamed primitive would silently stop matching its rule (JAX 0.7 renamed pjit to jit)
+    names = _installed_primitive_names()
+    tables = {
+        "_RULES": scalarize_mod._RULES,
+        "_ELEMENTWISE": scalarize_mod._ELEMENTWISE,
+        "_REDUCERS": scalarize_mod._REDUCERS,
+        "_INLINE": scalarize_mod._INLINE,
+        "_IDENTITY": scalarize_mod._IDENTITY,
+        "_CUSTOM_DERIVATIVES": scalarize_mod._CUSTOM_DERIVATIVES,
+        "_EXPENSIVE": scalarize_mod._EXPENSIVE,
+        "_FALLBACK_OK": scalarize_mod._FALLBACK_OK,
+    }
+    missing = {t: sorted(set(v) - names) for t, v in tables.items() if set(v) - names}
+    assert not missing, f"not primitives of jax {jax.__version__}: {missing}"
+
+
+def test_auto_layout_scalarises_on_cpu_only(monkeypatch):
+    sc = SCENARIO  # 400 steps: 60 000 runs are 2.4e7 drone-steps, over the threshold
+    assert batch_mod._scalarized(sc, 60_000, 1000)
+    monkeypatch.setattr(jax, "default_backend", lambda: "gpu")
+    assert not batch_mod._scalarized(sc, 60_000, 1000)  # tuned on a CPU; XLA's layout on a GPU
+    assert batch_mod._scalarized(sc, 2, 2, "scalar")  # an explicit layout is kept
+
+
+# -- a Monte-Carlo gradient through a whole scalarised batch -------------------------------------
+
+
+@pytest.mark.slow  # two gradient compiles of the closed loop (~3.5 min on 2 cores)
+def test_monte_carlo_gradient_scalarised_equals_array_and_finite_differences():
+    model = build_model(SCENARIO.replace(duration=0.2))
+    keys = jax.vmap(jax.random.PRNGKey)(jnp.arange(2))
+    channels = model.controller.attitude
+    where = lambda m: (m.airframe.body_mass, *(ch.kp for ch in m.controller.attitude))  # noqa: E731
+    spread = jnp.array([1.0, 1.1])  # two runs: nominal and +10 % body mass
+
+    def loss(scales, layout):
+        # mean position plus attitude RMSE over the batch, against a scale of the body mass
+        # (physical: the plant's; the controller keeps its nominal model) and of the attitude
+        # kp of all three channels (controller)
+        mass = model.airframe.body_mass * scales[0] * spread
+        kps = tuple(ch.kp * scales[1] * jnp.ones(2) for ch in channels)
+        metrics, status, _ = batch_run(model, where, (mass, *kps), keys, layout=layout)
+        return jnp.mean(metrics["pos_rmse"]) + jnp.mean(metrics["att_rmse"]), status
+
+    x0 = jnp.ones(2)
+    g_arr, status = jax.jit(jax.grad(lambda x: loss(x, "array"), has_aux=True))(x0)
+    assert np.all(np.asarray(status) == 0)  # every run succeeds: no status switch inside
+    g_sc, _ = jax.jit(jax.grad(lambda x: loss(x, "scalar"), has_aux=True))(x0)
+    # scalarised vs array: the same operations, sums reassociated (rounding only)
+    np.testing.assert_allclose(g_sc, g_arr, rtol=1e-8)
+    # central differences, h = 1e-5 relative: the truncation error (h^2 f3 / 6, f3 the third
+    # derivative) measured at h = 1e-4 is 8e-6 relative, so ~8e-8 at 1e-5; rounding,
+    # eps |f| / (h |f'|), is 2e-12 for the mass and 6e-9 for kp (|f| = 2e-3, f' = 2e-2 and
+    # 7e-6): rtol 1e-6 covers both
+    f = jax.jit(lambda x: loss(x, "array")[0])
+    h = 1e-5
+    fd = [(f(x0.at[i].add(h)) - f(x0.at[i].add(-h))) / (2 * h) for i in range(2)]
+    np.testing.assert_allclose(g_sc, fd, rtol=1e-6)

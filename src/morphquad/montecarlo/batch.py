@@ -42,6 +42,7 @@ __all__ = [
     "METRICS",
     "BatchResult",
     "SummaryAccumulator",
+    "batch_run",
     "compute_chunk",
     "metrics_from_logs",
     "simulate_batch",
@@ -153,6 +154,67 @@ def _run_batched(
     return jax.vmap(one)(leaves, keys)
 
 
+def _metrics_jax(acc: Mapping[str, jax.Array], dt: float) -> dict[str, jax.Array]:
+    """:func:`_finish` in JAX (differentiable): NaN where no sample was accumulated."""
+    n = acc["n"]
+    inv = jnp.where(n > 0, 1.0 / jnp.maximum(n, 1.0), jnp.nan)
+    return {
+        "pos_rmse": jnp.sqrt(acc["pos2"] * inv),
+        "pos_peak": jnp.sqrt(acc["pos2_max"]) + 0.0 * inv,
+        "att_rmse": jnp.sqrt(acc["att2"] * inv),
+        "est_rms": jnp.sqrt(acc["est2"] * inv),
+        "sat_time": acc["sat"] * dt,
+    }
+
+
+def batch_run(
+    model: SimModel,
+    where: Callable[[SimModel], Any],
+    values: Any,
+    keys: jax.Array,
+    *,
+    layout: Layout = "array",
+) -> tuple[dict[str, jax.Array], jax.Array, jax.Array]:
+    """Summary metrics of a batch of runs of one model: differentiable, for gradient studies.
+
+    Run ``i`` is ``model`` with the leaves selected by ``where`` (as in
+    :func:`equinox.tree_at`) replaced by ``values[i]``, and sensor noise and turbulence from
+    ``keys[i]``. The batch is ``jax.vmap`` of :func:`~morphquad.sim.run_model`, with the
+    metrics accumulated inside the time loop; no numpy, no host callback, so ``jax.grad`` /
+    ``jax.jvp`` / ``jax.jit`` apply to it, with respect to ``values`` (e.g. a body mass and a
+    controller gain) or to ``model``'s array leaves. The scalarised layout gives the same
+    values and derivatives as the array one, to rounding.
+
+    Args:
+        model: the nominal :class:`~morphquad.sim.SimModel` (:func:`~morphquad.sim.build_model`).
+        where: ``model -> leaf`` or a tuple of leaves to vary.
+        values: what ``where`` returns, each leaf with a leading run axis, shape ``(N, ...)``.
+        keys: ``jax.random`` keys, shape ``(N, 2)`` (e.g. ``jax.vmap(jax.random.PRNGKey)``).
+        layout: ``"array"`` (plain ``vmap``), ``"scalar"`` (:mod:`morphquad.scalarize`) or
+            ``"auto"`` (the rule of :data:`Layout` with one chunk of ``N`` runs).
+
+    Returns:
+        ``(metrics, status, step_end)``: :data:`METRICS` name -> ``(N,)`` array (units as in
+        :mod:`morphquad.montecarlo`; NaN for a run that ended at its first sample), the
+        :class:`~morphquad.errors.ExitStatus` codes and the end samples, shape ``(N,)``.
+    """
+    n_runs = int(np.shape(keys)[0])
+    if layout not in ("auto", "scalar", "array"):
+        raise ConfigError("layout", layout, "'auto', 'scalar' or 'array'")
+    scalar = layout == "scalar" or (
+        layout == "auto" and _auto_scalar(model.n_steps, n_runs, n_runs)
+    )
+    scan = scan_scalarized if scalar else jax.lax.scan
+
+    def one(v: Any, key: jax.Array) -> Any:
+        acc, status, step_end = run_model(
+            eqx.tree_at(where, model, replace=v), key, SummaryAccumulator(), scan=scan
+        )
+        return _metrics_jax(acc, model.dt), status, step_end
+
+    return jax.vmap(one)(values, keys)
+
+
 _PLANS: dict[tuple[Any, ...], _Plan] = {}
 """Resolved plans by a hashable key (specs and resolved paths), for the compiled function."""
 
@@ -224,8 +286,10 @@ def _chunk_layout(
 
 Layout = Literal["auto", "scalar", "array"]
 """How a batch is compiled: ``"scalar"`` (:mod:`morphquad.scalarize`, faster per step, slower
-to compile), ``"array"`` (plain ``vmap``) or ``"auto"`` (scalar from ``SCALARIZE_MIN_DRONE_STEPS``
-drone-steps in chunks of at least ``SCALARIZE_MIN_RUNS`` runs). Results agree to rounding."""
+to compile), ``"array"`` (plain ``vmap``) or ``"auto"``: scalar on the CPU back end from
+``SCALARIZE_MIN_DRONE_STEPS`` drone-steps in chunks of at least ``SCALARIZE_MIN_RUNS`` runs,
+array elsewhere (the thresholds were measured on a CPU; on a GPU the layout is left to XLA).
+Results, and their derivatives, agree to rounding."""
 
 
 def _scalarized(scenario: Scenario, n_runs: int, chunk_size: int, layout: str = "auto") -> bool:
@@ -235,9 +299,13 @@ def _scalarized(scenario: Scenario, n_runs: int, chunk_size: int, layout: str = 
         )
     if layout != "auto":
         return layout == "scalar"
-    return (
-        chunk_size >= SCALARIZE_MIN_RUNS and n_runs * scenario.n_steps >= SCALARIZE_MIN_DRONE_STEPS
-    )
+    return _auto_scalar(scenario.n_steps, n_runs, chunk_size)
+
+
+def _auto_scalar(n_steps: int, n_runs: int, chunk_size: int) -> bool:
+    if jax.default_backend() != "cpu":  # tuned on a CPU; a GPU gets the plain layout
+        return False
+    return chunk_size >= SCALARIZE_MIN_RUNS and n_runs * n_steps >= SCALARIZE_MIN_DRONE_STEPS
 
 
 def compute_chunk(
