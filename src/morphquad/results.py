@@ -92,7 +92,8 @@ class SimResult:
     def from_logs(
         cls, scenario: Any, logs: dict[str, Any], status: int, step_end: int, model: Any = None
     ) -> SimResult:
-        """Build from :func:`morphquad.sim.run_model` output, truncated where the run ended."""
+        """Build from :func:`morphquad.sim.run_model` output (``SimLog.to_dict()``), truncated
+        where the run ended."""
         n = int(step_end)
         data = {k: np.asarray(v)[:n] for k, v in logs.items()}
         t = np.arange(n) * scenario.dt
@@ -251,7 +252,7 @@ def _status_detail(status: ExitStatus, logs: dict[str, Any], step_end: int, scen
     lim = scenario.limits
     roll, pitch = float(at["euler"][0]), float(at["euler"][1])
     # ZYX Euler angles: the body z axis makes the angle acos(cos(roll) cos(pitch)) with the
-    # world z axis (the tilt that morphquad.sim._status_of tests as R[2, 2])
+    # world z axis (the tilt that morphquad.sim.stages.status tests as R[2, 2])
     tilt = float(np.degrees(np.arccos(np.clip(np.cos(roll) * np.cos(pitch), -1.0, 1.0))))
     checks = [
         ("position |pos_w|", float(np.linalg.norm(at["pos_w"])), lim.position, "m"),
