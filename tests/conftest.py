@@ -31,14 +31,14 @@ settings.register_profile("morphquad", max_examples=25, deadline=None, derandomi
 settings.load_profile("morphquad")
 
 X_DEG = np.array([45.0, 45.0, 45.0, 45.0])
-"""X shape (NOTES.md section 1)."""
+"""X shape (docs/paper-notes.md section 1)."""
 H_DEG = np.array([0.0, 90.0, 0.0, 90.0])
-"""H shape (NOTES.md section 1)."""
+"""H shape (docs/paper-notes.md section 1)."""
 
 
 @pytest.fixture(scope="session")
 def af() -> mq.Airframe:
-    """The reference vehicle (NOTES.md section 3), loaded from the default preset."""
+    """The reference vehicle (docs/paper-notes.md section 3), loaded from the default preset."""
     return mq.load_airframe("default")
 
 

@@ -16,7 +16,7 @@ import morphquad as mq
 from morphquad.airframe import arm_cog_positions, arm_directions
 
 # ---------------------------------------------------------------------------------------------
-# Reference vehicle, NOTES.md section 3, written out here independently of the preset file.
+# Reference vehicle, docs/paper-notes.md section 3, written out here independently of the preset file.
 H = 0.035  # hinge offset (m)
 L = 0.13  # hinge to motor axis (m)
 L1 = 0.065  # hinge to arm CoG (m)
@@ -82,7 +82,7 @@ def props(af, theta):
 
 
 def test_default_preset_is_the_reference_vehicle(af):
-    # source: NOTES.md section 3
+    # source: docs/paper-notes.md section 3
     np.testing.assert_allclose(np.asarray(af.hinge_b), HINGES, rtol=1e-15)
     np.testing.assert_allclose(np.asarray(af.motor_distance), L)
     np.testing.assert_allclose(np.asarray(af.arm_cog_distance), L1)
@@ -173,7 +173,7 @@ def test_h_shape_symmetry(af, h_theta):
 
 
 def test_mirror_symmetric_morph_path(af):
-    # NOTES.md section 4: theta = (45 - a, 45 + a, 45 - a, 45 + a) keeps the shape symmetric
+    # docs/paper-notes.md section 4: theta = (45 - a, 45 + a, 45 - a, 45 + a) keeps the shape symmetric
     # about both body axes (motor 2 mirrors 1 in y, motor 4 mirrors 1 in x), so CoG = 0 and
     # Jxy = 0 all along the path from X to H
     for a in np.linspace(0.0, 45.0, 10):
@@ -231,7 +231,7 @@ def test_total_mass_independent_of_arm_angles(af, theta):
 
 
 def test_motor_numbering_x_shape(af, x_theta):
-    # NOTES.md section 1: motor 1 (+x, -y), 2 (+x, +y), 3 (-x, +y), 4 (-x, -y)
+    # docs/paper-notes.md section 1: motor 1 (+x, -y), 2 (+x, +y), 3 (-x, +y), 4 (-x, -y)
     r = np.asarray(mq.rotor_positions(af, x_theta))
     np.testing.assert_array_equal(np.sign(r[:, :2]), [[1, -1], [1, 1], [-1, 1], [-1, -1]])
     # exact: distance from the hinge is l along the diagonal
@@ -240,7 +240,7 @@ def test_motor_numbering_x_shape(af, x_theta):
 
 
 def test_h_shape_arms_along_x(af, h_theta):
-    # NOTES.md section 1: H shape (0, 90, 0, 90) has every arm along +-x
+    # docs/paper-notes.md section 1: H shape (0, 90, 0, 90) has every arm along +-x
     u = np.asarray(arm_directions(h_theta))
     np.testing.assert_allclose(u, [[1, 0, 0], [1, 0, 0], [-1, 0, 0], [-1, 0, 0]], atol=1e-15)
     r = np.asarray(mq.rotor_positions(af, h_theta))
@@ -264,7 +264,7 @@ def test_positions_match_eq3(af, theta):
 
 
 def test_motor_offset_paper_puts_motor_at_l1(af, x_theta):
-    # NOTES.md C4: the paper's Eq. 3 uses l1 for the motor
+    # docs/paper-notes.md C4: the paper's Eq. 3 uses l1 for the motor
     r = np.asarray(mq.rotor_positions(af.with_options(motor_offset="paper"), x_theta))
     np.testing.assert_allclose(r, HINGES + L1 * ref_directions(x_theta), atol=1e-16)
     # motors closer in: smaller Jxx than the default
@@ -274,7 +274,7 @@ def test_motor_offset_paper_puts_motor_at_l1(af, x_theta):
 
 
 def test_arm_rotation_paper_h_shape(af, h_theta):
-    # NOTES.md C5: Rz(theta_i) turns arms 2 and 4 (theta = 90 deg) to lie along y, while they
+    # docs/paper-notes.md C5: Rz(theta_i) turns arms 2 and 4 (theta = 90 deg) to lie along y, while they
     # physically lie along x; their rod moments move from Jyy to Jxx: dJ = diag(2I, -2I, 0)
     j = props(af, h_theta)[2]
     j_paper = props(af.with_options(arm_rotation="paper"), h_theta)[2]
@@ -444,7 +444,7 @@ def test_motor_inertia_triangle_violation():
 
 
 def test_zero_hinge_offset_is_singular(tmp_path):
-    # NOTES.md section 1: with h = 0 motors 1 and 2 coincide in the H shape (det M = 0)
+    # docs/paper-notes.md section 1: with h = 0 motors 1 and 2 coincide in the H shape (det M = 0)
     p = edited(tmp_path, "hinge_offset = 0.035", "hinge_offset = 0.0")
     with pytest.raises(mq.ConfigError, match=r"arms\.hinge_offset.*non-singular"):
         mq.load_airframe(p)

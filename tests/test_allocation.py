@@ -12,7 +12,7 @@ from hypothesis import strategies as st
 import morphquad as mq
 from morphquad.allocation import normalized_determinant
 
-CT, CM = 9.0e-7, 1.35e-8  # NOTES.md section 3
+CT, CM = 9.0e-7, 1.35e-8  # docs/paper-notes.md section 3
 MASS, G = 0.54, 9.81  # 0.30 + 4 (0.02 + 0.04) kg; hover_speeds' default gravity
 W_MAX = 2900.0
 OMEGA_HOVER_SQ = MASS * G / (4 * CT)  # equal rotors: 4 c_t w^2 = m g
@@ -59,7 +59,7 @@ def test_default_cog_is_mass_properties_cog(af):
 
 @given(arm_vec, st.tuples(st.floats(-0.05, 0.05), st.floats(-0.05, 0.05)))
 def test_determinant_formula_independent_of_cog(af, theta, cxy):
-    # NOTES.md section 4: det M = -2 c_t^3 c_m [(r1 - r3) x (r2 - r4)] (2-D cross product);
+    # docs/paper-notes.md section 4: det M = -2 c_t^3 c_m [(r1 - r3) x (r2 - r4)] (2-D cross product);
     # verified by cofactor expansion: the thrust and yaw rows make the CoG shift a multiple of
     # the thrust row, which leaves det unchanged
     r = np.asarray(mq.rotor_positions(af, theta))[:, :2]
@@ -78,7 +78,7 @@ def test_normalized_determinant_is_two_in_x(af, x_theta):
 
 
 def test_right_motors_roll_negative_front_motors_pitch_positive(af):
-    # NOTES.md section 4, FRD: raising the right-hand (+y) motors' thrust gives tau_x < 0,
+    # docs/paper-notes.md section 4, FRD: raising the right-hand (+y) motors' thrust gives tau_x < 0,
     # the front (+x) motors' thrust gives tau_y > 0; at X the right motors are 2, 3, front 1, 2
     for deg in ([45.0] * 4, [0.0, 90.0, 0.0, 90.0], [20.0, 60.0, 30.0, 80.0]):
         theta = np.deg2rad(deg)
@@ -96,7 +96,7 @@ def test_right_motors_roll_negative_front_motors_pitch_positive(af):
 
 
 def test_yaw_row(af, x_theta):
-    # NOTES.md section 1: [+cm, -cm, +cm, -cm]; motors 1 and 3 give +tau_z
+    # docs/paper-notes.md section 1: [+cm, -cm, +cm, -cm]; motors 1 and 3 give +tau_z
     m = np.asarray(mq.effectiveness_matrix(af, x_theta))
     np.testing.assert_array_equal(m[3], CM * np.array([1.0, -1.0, 1.0, -1.0]))
 
@@ -273,7 +273,7 @@ def test_batched_equals_looped(af):
 
 def test_singular_raises_eagerly_and_flags_under_jit(af, h_theta):
     # hinge offset 0 (built without validation): in H motors 1 and 2 coincide, so (r1 - r3)
-    # and (r2 - r4) are parallel and det M = 0 (NOTES.md section 1)
+    # and (r2 - r4) are parallel and det M = 0 (docs/paper-notes.md section 1)
     bad = af.with_options(hinge_b=jnp.zeros((4, 3)))
     wrench = np.array([MASS * G, 0.0, 0.0, 0.0])
     with pytest.raises(mq.AllocationError, match="singular"):
@@ -305,7 +305,7 @@ def test_paper_rows_equal_signed_rows_inside_quadrants(af):
 
 
 def test_paper_rows_break_when_a_motor_crosses_an_axis(af):
-    # NOTES.md C11: arm 1 at -40 deg puts motor 1 at y > 0; Eq. 12's fixed sign pattern then
+    # docs/paper-notes.md C11: arm 1 at -40 deg puts motor 1 at y > 0; Eq. 12's fixed sign pattern then
     # gets the sign of its tau_x entry wrong
     theta = np.deg2rad([-40.0, 45.0, 45.0, 45.0])
     r = np.asarray(mq.rotor_positions(af, theta)) - np.asarray(mq.mass_properties(af, theta).cog)

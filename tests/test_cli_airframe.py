@@ -10,7 +10,7 @@ import numpy as np
 import morphquad as mq
 from morphquad import cli
 
-H, L = 0.035, 0.13  # NOTES.md section 3
+H, L = 0.035, 0.13  # docs/paper-notes.md section 3
 MASS, G, CT, CM = 0.54, 9.81, 9.0e-7, 1.35e-8
 
 

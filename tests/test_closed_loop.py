@@ -1,6 +1,6 @@
 """Closed-loop tests of the full vehicle: hover through the paper's morph under 8 sin(2t).
 
-Scenario (He et al. 2023, section 4): reference vehicle (NOTES.md section 3) hovering at the
+Scenario (He et al. 2023, section 4): reference vehicle (docs/paper-notes.md section 3) hovering at the
 origin, arms 45 deg -> (0, 90, 0, 90) deg linearly between 7 and 8 s, 8 sin(2t) rad/s^2 on the roll
 and pitch channels, 10 s, 1 kHz, ADRC with the zoh GPI (m = 4, w0 = 50), Kp = 100, Kd = 20,
 position PD 4, 4 (the defaults of ControllerConfig).
@@ -10,7 +10,7 @@ Derivation of the position bound (all values are computed in the tests below, no
 1. Attitude channel, Eq. 21 with the measured rate and the cascade's set point (rate and
    acceleration feed-forward zero): theta'' = Kp (theta_sp - theta) - Kd theta' + z~1, where
    z~1 = f - z1 is the observer residual (Eq. 22-23).
-2. Position loop (pitch -> x, NED): x'' = -g theta (NOTES.md sec. 4), theta_sp = -a_x / g with
+2. Position loop (pitch -> x, NED): x'' = -g theta (docs/paper-notes.md sec. 4), theta_sp = -a_x / g with
    a_x = -kp x - kd x' (small angles). Eliminating theta:
        x P(s) = -g z~1,   P(s) = s^4 + Kd s^3 + Kp s^2 + Kp kd s + Kp kp
                                = s^4 + 20 s^3 + 100 s^2 + 400 s + 400
@@ -18,7 +18,7 @@ Derivation of the position bound (all values are computed in the tests below, no
    -1.84 +- 4.08 j).
 3. Hence |x(t)| <= g ||h||_1 sup|z~1|, h the impulse response of 1/P(s) (a rigorous bound for
    the linearised loop; ||h||_1 is computed numerically and equals 1/400 here, so h >= 0).
-4. The residual z~1 of the sampled GPI is dominated by the hold residual of NOTES.md section 5:
+4. The residual z~1 of the sampled GPI is dominated by the hold residual of docs/paper-notes.md section 5:
    the sim holds the disturbance over each sample at its mid-sample value while the control
    cancels the z1 estimated at the sample start, which leaves about |d'| dt / 2 = 8e-3 rad/s^2;
    the continuous residual 8 |G(2j)| = 3.1e-4 (G(s) = s^4 (s^2 + l0 s + l1)/(s + w0)^6) adds to it.
@@ -50,8 +50,8 @@ from morphquad.sim import ControllerConfig, Scenario, simulate
 G = 9.81  # m/s^2
 DT = 1e-3  # s
 A, W = 8.0, 2.0  # rad/s^2, rad/s: the paper's 8 sin(2t)
-KP, KD = 100.0, 20.0  # attitude gains (ControllerConfig defaults, NOTES.md sec. 3)
-KPP, KDP = 4.0, 4.0  # position gains (ControllerConfig defaults, NOTES.md C13)
+KP, KD = 100.0, 20.0  # attitude gains (ControllerConfig defaults, docs/paper-notes.md sec. 3)
+KPP, KDP = 4.0, 4.0  # position gains (ControllerConfig defaults, docs/paper-notes.md C13)
 DURATION = 10.0  # s; every run has the same duration and structure so that compilations are shared
 
 
@@ -131,7 +131,7 @@ def _continuous_residual() -> float:
 
 
 def test_discrete_residual_matches_the_hold_estimate():
-    # NOTES.md sec. 5: hold residual A W dt / 2 plus the continuous residual (an upper bound, the
+    # docs/paper-notes.md sec. 5: hold residual A W dt / 2 plus the continuous residual (an upper bound, the
     # two are not in phase). The exact discrete figure must lie just below their sum.
     approx = A * W * DT / 2 + _continuous_residual()
     eps = _discrete_residual()
@@ -224,7 +224,7 @@ def paper_b_run():
 
 
 def test_paper_b_destabilises_yaw(paper_b_run, gpi_run, af, x_theta, h_theta):
-    # NOTES.md C9: b = 1/Jyy on yaw gives b_true/b = Jyy/Jzz = 0.514 in the X shape, an unstable
+    # docs/paper-notes.md C9: b = 1/Jyy on yaw gives b_true/b = Jyy/Jzz = 0.514 in the X shape, an unstable
     # sampled loop; after the morph (H shape) Jyy/Jzz = 0.894, a stable one. What actually happens
     # in the paper's 10 s scenario: yaw, excited only by cross coupling, grows exponentially at the
     # rate the one-channel loop predicts until the morph, then decays; the run does not diverge
@@ -250,7 +250,7 @@ def _envelope_arr(r, x, t0, t1):
 
 
 def test_lagged_rotors_stay_stable_with_the_gpi():
-    # NOTES.md sec. 5: with a 30 ms rotor lag the GPI fed the commanded torques destabilises hover
+    # docs/paper-notes.md sec. 5: with a 30 ms rotor lag the GPI fed the commanded torques destabilises hover
     # within seconds; the cascade feeds the modelled applied input instead, so the lagged vehicle
     # must complete the same scenario with a bounded, non-growing error. The magnitude is only
     # checked loosely (no derived figure for the lagged loop): below the PD baseline's 0.123 m.

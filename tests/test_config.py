@@ -259,7 +259,7 @@ def test_airframe_with_equal_spins_refused():
 
 def test_yaw_singular_spin_pattern_refused_at_load():
     # spins (1, 1, -1, -1): the yaw row equals the pitch row's sign pattern in the H shape
-    # (x_i of motors 1, 2 > 0 > x_3, x_4), so det M = 0 there (NOTES.md section 4)
+    # (x_i of motors 1, 2 > 0 > x_3, x_4), so det M = 0 there (docs/paper-notes.md section 4)
     d = _default_toml()
     d["rotors"]["spin"] = [1, 1, -1, -1]
     with pytest.raises(

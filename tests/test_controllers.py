@@ -3,7 +3,7 @@
 Sources of the expected values:
 - [P] He et al. 2023, Eq. 1 (``v' = g e3 - f/m R e3``, NED), Eq. 21 (the ADRC law
   ``u = (-Kp e - Kd e' - z1 + x_d'')/b``) and Eq. 23 (``e'' + Kd e' + Kp e = z~1``, z~1 = f - z1).
-- [N] /work/shared/paper/NOTES.md: section 4 "Dynamics and cascade" (NED signs of the attitude
+- [N] docs/paper-notes.md: section 4 "Dynamics and cascade" (NED signs of the attitude
   mapping), C9 (input gains), C13 (exact mapping), C14 (measured rate), section 5 (hold residual).
 - [A] analytic results derived in the comments (PD steady state, small-angle expansion).
 Truth signals of the single-channel loop are exact: x'' = f(t) + b u with u held over each sample is
@@ -308,7 +308,7 @@ def test_pd_channel_steady_error_to_a_sine():
     assert amp == pytest.approx(8.0 / abs(KP - 4.0 + 2j * KD), rel=1e-3)
 
 
-# ------------------------------------------------------------------- b mismatch (NOTES.md C9)
+# ------------------------------------------------------------------- b mismatch (docs/paper-notes.md C9)
 
 
 def _loop_spectral_radius(ratio: float) -> float:
@@ -340,7 +340,7 @@ def test_b_mismatch_of_the_paper_destabilises_yaw(af, x_theta):
     # the sampled GPI-ADRC loop is then unstable, while the exact b gives a stable loop.
     j = np.asarray(mq.mass_properties(af, x_theta).inertia)
     ratio = j[1, 1] / j[2, 2]
-    assert 0.45 < ratio < 0.55  # the figure NOTES.md C9 quotes
+    assert 0.45 < ratio < 0.55  # the figure docs/paper-notes.md C9 quotes
     assert _loop_spectral_radius(1.0) < 1.0
     assert _loop_spectral_radius(ratio) > 1.0
 

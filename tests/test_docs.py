@@ -9,8 +9,9 @@ The rule (also in docs/decisions.md, "Documentation that runs"):
    prints. Other blocks (``toml``, untagged equations) are not code. A Markdown file is one
    session, run in document order in its own temporary directory, which holds a copy of the
    repository's ``src/`` and ``examples/`` (the docs speak from the repository root): Python
-   blocks share one namespace (later blocks use the names of earlier ones, as in a notebook) and
-   shell commands run with ``bash -c`` there, with the virtual environment's ``bin`` first on
+   blocks run one after the other in one fresh interpreter and namespace (later blocks use the
+   names of earlier ones, as in a notebook; warnings are errors, as in the suite), and shell
+   commands run with ``bash -c`` there, with the virtual environment's ``bin`` first on
    ``PATH`` and ``MORPHQUAD_CACHE_DIR=off``.
 2. Exit status. A command must exit with 0; a ``console`` command may fail only when the output
    it shows is an error (contains ``error:``), and then it must fail.
@@ -20,14 +21,15 @@ The rule (also in docs/decisions.md, "Documentation that runs"):
    tests/test_readme.py ties to the package and to CI), and the parts after it run as written.
    ``python -m pytest`` after an install is the test suite itself: it is not run from inside the
    suite (test_readme.py checks it is CI's command).
-4. Fast and slow. A step is slow (pytest marker ``slow``) when it compiles and runs more than
-   one model or starts a process that compiles one: a shell command running ``morphquad run``,
-   ``morphquad montecarlo`` or ``morphquad reproduce`` (10 s to many minutes each, most of it in
-   a fresh process's compilation), or a Python block calling ``simulate_batch``, ``run_study`` or
-   ``reproduce``. A Python block after a slow one in the same file is slow too (it may use its
-   names). A single ``simulate`` in a Python block is fast (a few seconds in the test process).
-   The fast test of a file runs its steps in order without the slow ones; the slow test runs
-   every step in order.
+4. Fast and slow. A step is slow (pytest marker ``slow``) when it compiles much: a shell command
+   running ``morphquad airframe``, ``run``, ``montecarlo`` or ``reproduce`` (each a fresh process
+   that compiles JAX programs: 5 to 15 s of CPU for ``airframe``, up to many minutes for
+   ``reproduce``), unless the output it shows is an error (it stops while reading its input), or
+   a Python block calling ``simulate_batch``, ``run_study`` or ``reproduce``. A Python block
+   after a slow one in the same file is slow too (it may use its names). So ``morphquad list``,
+   ``check``, the error examples and the Python blocks, a single ``simulate`` included (one
+   interpreter per file), are fast. The fast test of a file runs its steps in order without the
+   slow ones; the slow test runs every step in order.
 """
 
 from __future__ import annotations
@@ -38,7 +40,6 @@ import shlex
 import shutil
 import subprocess
 import sys
-import types
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -49,7 +50,7 @@ DOCS = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
 VENV_BIN = Path(sys.executable).parent
 FENCE = re.compile(r"^```([\w-]*)[^\n]*\n(.*?)^```[ \t]*$", re.S | re.M)
 SHELL = {"bash", "sh", "console"}
-SLOW_SHELL = re.compile(r"\bmorphquad\s+(run|montecarlo|reproduce)\b")
+SLOW_SHELL = re.compile(r"\bmorphquad\s+(airframe|run|montecarlo|reproduce)\b")
 SLOW_PYTHON = re.compile(r"\b(simulate_batch|run_study|reproduce)\(")
 INSTALL_PART = re.compile(r"python3 -m venv \.venv|\. \.venv/bin/activate|pip install .*")
 TIMEOUT_FAST, TIMEOUT_SLOW = 300, 7200  # s
@@ -128,7 +129,8 @@ def doc_steps(path: Path) -> list[Step]:
         elif lang in SHELL:
             for offset, command, expected in _shell_commands(body, lang):
                 install, rest = _split_install(command)
-                slow = bool(SLOW_SHELL.search(rest))
+                shows_error = expected is not None and "error:" in expected
+                slow = bool(SLOW_SHELL.search(rest)) and not shows_error
                 steps.append(Step(doc, first + offset, "shell", rest, expected, slow, install))
     return steps
 
@@ -195,34 +197,89 @@ def _run_shell(step: Step, cwd: Path, timeout: float) -> None:
         )
 
 
-def _run_python(step: Step, namespace: dict, cwd: Path) -> None:
-    code = compile(step.code, step.where(), "exec")
-    old = Path.cwd()
-    os.chdir(cwd)
+# A fresh interpreter per document runs its Python blocks one by one in one namespace (the
+# module __main__, as for a script), so that they see what a reader's Python sees (no float64
+# unless a block asks, as the suite's conftest does) and warnings are errors as in the suite.
+# Protocol: the test writes "<length> <where>\n<code>" to its stdin; the worker answers one
+# line on fd 3: "ok", or "error <length>\n<traceback>".
+_WORKER = r"""
+import os, sys, traceback
+reply = os.fdopen(int(sys.argv[1]), "w")
+ns = sys.modules["__main__"].__dict__
+while True:
+    head = sys.stdin.readline()
+    if not head:
+        break
+    n, where = head.rstrip("\n").split(" ", 1)
+    code = sys.stdin.read(int(n))
     try:
-        exec(code, namespace)
-    finally:
-        os.chdir(old)
+        exec(compile(code, where, "exec"), ns)
+    except BaseException:
+        tb = traceback.format_exc()
+        reply.write(f"error {len(tb)}\n{tb}")
+    else:
+        reply.write("ok\n")
+    reply.flush()
+    sys.stdout.flush()
+    sys.stderr.flush()
+"""
+
+
+class _PythonSession:
+    """One interpreter for the Python blocks of one document."""
+
+    def __init__(self, cwd: Path) -> None:
+        self.log = (cwd / ".python-blocks.log").open("w+")
+        read_fd, write_fd = os.pipe()
+        self.proc = subprocess.Popen(
+            [sys.executable, "-W", "error", "-c", _WORKER, str(write_fd)],
+            cwd=cwd,
+            env=_env(),
+            stdin=subprocess.PIPE,
+            stdout=self.log,
+            stderr=subprocess.STDOUT,
+            text=True,
+            pass_fds=(write_fd,),
+        )
+        os.close(write_fd)
+        self.replies = os.fdopen(read_fd)
+
+    def run(self, step: Step) -> None:
+        assert self.proc.stdin is not None
+        self.proc.stdin.write(f"{len(step.code)} {step.where()}\n{step.code}")
+        self.proc.stdin.flush()
+        head = self.replies.readline()
+        if head.startswith("error "):
+            tb = self.replies.read(int(head.split()[1]))
+            self.log.seek(0)
+            pytest.fail(
+                f"{step.where()}: the block raised\n{tb}\noutput:\n{self.log.read()[-4000:]}"
+            )
+        assert head == "ok\n", f"{step.where()}: the interpreter died ({head!r})"
+
+    def close(self) -> None:
+        if self.proc.stdin is not None:
+            self.proc.stdin.close()
+        self.proc.wait(timeout=60)
+        self.replies.close()
+        self.log.close()
 
 
 def run_doc(doc: str, tmp_path: Path, include_slow: bool) -> None:
-    steps = doc_steps(ROOT / doc)
+    steps = [s for s in doc_steps(ROOT / doc) if include_slow or not s.slow]
     cwd = _workdir(tmp_path)
-    # the blocks' classes (equinox modules, dataclasses) look their module up in sys.modules
-    name = "morphquad_doc_" + re.sub(r"\W", "_", doc)
-    module = types.ModuleType(name)
-    sys.modules[name] = module
     timeout = TIMEOUT_SLOW if include_slow else TIMEOUT_FAST
+    python = _PythonSession(cwd) if any(s.kind == "python" for s in steps) else None
     try:
         for step in steps:
-            if step.slow and not include_slow:
-                continue
             if step.kind == "python":
-                _run_python(step, module.__dict__, cwd)
+                assert python is not None
+                python.run(step)
             else:
                 _run_shell(step, cwd, timeout)
     finally:
-        del sys.modules[name]
+        if python is not None:
+            python.close()
 
 
 def _docs_with(slow: bool) -> list[str]:
@@ -262,6 +319,24 @@ def test_scenario_examples_load(doc, text, tmp_path):
     assert sc.duration > 0
 
 
+def test_repository_cites_only_itself():
+    # the docs, code, scenario files and tests point into docs/ (docs/paper-notes.md), never to
+    # notes outside the repository; the strings are split so that this file does not match itself
+    outside = ("NOTES" + ".md", "/work/" + "shared", "shared/" + "paper")
+    suffixes = {".py", ".md", ".toml", ".txt", ".cfg", ".json", ".sh"}
+    hits = []
+    files = [ROOT / "README.md", ROOT / "CHANGELOG.md", ROOT / "pyproject.toml"]
+    for top in ("src", "docs", "tests", "examples", "benchmarks", ".ci"):
+        files += [f for f in (ROOT / top).rglob("*") if f.suffix in suffixes or f.name == "run"]
+    for f in files:
+        if not f.is_file() or "__pycache__" in f.parts:
+            continue
+        for n, line in enumerate(f.read_text(errors="replace").splitlines(), 1):
+            if any(s in line for s in outside):
+                hits.append(f"{f.relative_to(ROOT)}:{n}: {line.strip()}")
+    assert not hits, "cite docs/paper-notes.md instead:\n" + "\n".join(hits)
+
+
 # ------------------------------------------------------------------------------ the rule itself
 
 
@@ -296,8 +371,12 @@ def test_console_blocks_pair_commands_with_output():
     ]
 
 
-def test_slow_steps_are_the_simulating_ones():
+def test_slow_steps_are_the_compiling_ones():
     steps = doc_steps(ROOT / "README.md")
     quick = [s for s in steps if s.install is not None]
     assert [s.slow for s in quick] == [True, False]  # reproduce; the suite itself is not run
     assert all(not s.slow for s in steps if s.kind == "python")
+    tutorial = {s.code.split("#")[0].strip(): s.slow for s in doc_steps(ROOT / "docs/tutorial.md")}
+    assert tutorial["morphquad airframe"] and tutorial["morphquad run hover --out out --plot"]
+    assert not tutorial["morphquad airframe typo.toml"]  # shows an error: stops at reading
+    assert not tutorial["morphquad list"] and not tutorial["morphquad check my_hover.toml"]

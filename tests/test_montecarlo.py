@@ -226,7 +226,7 @@ def test_bad_paths_and_sizes():
 
 
 def test_est_rms_is_the_error_of_the_whole_lumped_disturbance(batch_full):
-    # Source: the observer estimates f_true + d_ext (x'' = f + b u + d, NOTES.md C15), so est_rms
+    # Source: the observer estimates f_true + d_ext (x'' = f + b u + d, docs/paper-notes.md C15), so est_rms
     # must be computed against that sum. Recomputed here independently from the full log of run 0.
     log = {k: np.asarray(v)[0] for k, v in batch_full.logs.items()}
     n = int(batch_full.step_end[0])

@@ -2,7 +2,7 @@
 
 Sources of the expected values:
 - [P] He et al. 2023, Eq. 17-19: error dynamics e^(m+2) + l0 e^(m+1) + ... + l_{m+1} e = f^(m).
-- [N] /work/shared/paper/NOTES.md sections 2 (C1, C3), 4 and 5.
+- [N] docs/paper-notes.md sections 2 (C1, C3), 4 and 5.
 - [G] derivations in the comments below, from the error transfer function
   G(s) = (f - z1)/f = s^m (s^2 + l0 s + l1) / P(s),  P(s) = s^(m+2) + l0 s^(m+1) + ... + l_{m+1},
   which follows from [P]: e~(s) = s^m F(s)/P(s) and, from the second line of Eq. 18,

@@ -13,7 +13,7 @@ from morphquad import frames
 from morphquad.plant import PlantInput, PlantOptions, angular_momentum_world, initial_state
 
 G = 9.81  # plant.GRAVITY
-DT = 1e-3  # 1 kHz (NOTES.md section 3)
+DT = 1e-3  # 1 kHz (docs/paper-notes.md section 3)
 
 
 def _run(state, inp, af, n, dt, options):
@@ -94,7 +94,7 @@ def test_free_fall_and_external_force(af, x_theta):
 
 @pytest.mark.parametrize("angle", [0.1, 0.5])
 def test_positive_roll_accelerates_east(af, x_theta, angle):
-    # NOTES.md section 4 (NED, yaw 0): v' = g e3 - g R e3 with R e3 = (0, -sin phi, cos phi)
+    # docs/paper-notes.md section 4 (NED, yaw 0): v' = g e3 - g R e3 with R e3 = (0, -sin phi, cos phi)
     w = hover(af, x_theta)
     s0 = initial_state(af, x_theta, euler=jnp.array([angle, 0.0, 0.0]), rotor_speed=w)
     acc = np.asarray(dyn(s0, inp_of(w), af).vel_w)
@@ -104,7 +104,7 @@ def test_positive_roll_accelerates_east(af, x_theta, angle):
 
 @pytest.mark.parametrize("angle", [0.1, 0.5])
 def test_positive_pitch_accelerates_south(af, x_theta, angle):
-    # NOTES.md section 4: R e3 = (sin theta, 0, cos theta) -> v'_x = -g sin theta < 0
+    # docs/paper-notes.md section 4: R e3 = (sin theta, 0, cos theta) -> v'_x = -g sin theta < 0
     w = hover(af, x_theta)
     s0 = initial_state(af, x_theta, euler=jnp.array([0.0, angle, 0.0]), rotor_speed=w)
     acc = np.asarray(dyn(s0, inp_of(w), af).vel_w)
@@ -154,7 +154,7 @@ def test_channel_accel_finite_difference_of_euler_angles(af, x_theta):
 def test_rotor_lag_time_constant(af):
     # exact: omega(t) = cmd + (omega0 - cmd) exp(-t / tau); after tau the gap is exp(-1)
     tau = float(mq.load_airframe("lagged").rotor_time_constant)
-    assert tau == pytest.approx(0.03)  # NOTES.md section 3/5: about 0.03 s
+    assert tau == pytest.approx(0.03)  # docs/paper-notes.md section 3/5: about 0.03 s
     lagged = af.with_options(
         rotor_time_constant=jnp.asarray(tau, jnp.float64)
     )  # same pytree: no recompile
@@ -181,7 +181,7 @@ def test_no_lag_rotors_follow_command(af, x_theta):
 
 
 # ---------------------------------------------------------------------------------------------
-# Conservation of angular momentum (NOTES.md section 4)
+# Conservation of angular momentum (docs/paper-notes.md section 4)
 
 THETA0 = jnp.deg2rad(jnp.array([20.0, 40.0, 60.0, 30.0]))  # asymmetric: J has Jxy != 0
 RATES = jnp.array([0.5, -0.3, 0.2, 0.4])  # rad/s, nonsymmetric; stays inside [0, 90] deg for 2 s
@@ -336,7 +336,7 @@ def test_servo_rate_limits_and_no_overshoot(af):
     from morphquad.actuators import servo_rate
 
     deg = np.deg2rad
-    rmax = deg(45.0)  # NOTES.md section 3: 45 deg/s
+    rmax = deg(45.0)  # docs/paper-notes.md section 3: 45 deg/s
     theta = jnp.asarray(deg([10.0, 80.0, 45.0, 89.0]))
     cmd = jnp.asarray(deg([80.0, 10.0, 45.02, 120.0]))
     # dt = 1 ms: far commands move at the rate limit; 0.02 deg away is reached in one sample

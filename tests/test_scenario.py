@@ -113,7 +113,7 @@ def test_builtin_scenarios_pass_check(name: str) -> None:
     sc = check_scenario(name)
     assert sc.name == name
     assert sc.description
-    # brief / NOTES.md section 3: 1 kHz, GPI m=4 w0=50 (zoh), Kp=100 Kd=20, position PD 4/4
+    # brief / docs/paper-notes.md section 3: 1 kHz, GPI m=4 w0=50 (zoh), Kp=100 Kd=20, position PD 4/4
     assert sc.dt == 1e-3
     ctrl = sc.controller
     assert (ctrl.kp, ctrl.kd, ctrl.position_kp, ctrl.position_kd) == (100.0, 20.0, 4.0, 4.0)
@@ -137,7 +137,7 @@ def test_paper_scenarios_use_the_paper_morph(name: str) -> None:
 
 
 def test_paper_case_disturbances() -> None:
-    # paper Fig. 6-8 and NOTES.md section 2: square wave 2 rad/s^2 / 4 s; 8 sin(2t) rad/s^2
+    # paper Fig. 6-8 and docs/paper-notes.md section 2: square wave 2 rad/s^2 / 4 s; 8 sin(2t) rad/s^2
     c1 = load_scenario("paper-case1").disturbance
     assert isinstance(c1.roll, Square)
     assert (float(c1.roll.amplitude), float(c1.roll.period)) == (2.0, 4.0)
@@ -300,7 +300,7 @@ def test_dt_too_large() -> None:
 
 
 def test_paper_gains_without_allow_unstable() -> None:
-    # NOTES.md C1: the printed gains are not Hurwitz; building them must fail clearly
+    # docs/paper-notes.md C1: the printed gains are not Hurwitz; building them must fail clearly
     data = with_("controller.observer", {"kind": "gpi", "gains": "paper"})
     sc = scenario_from_dict(data)  # loads: the design happens at check time
     with pytest.raises((ObserverDesignError, ConfigError), match=r"controller\.observer\.gains"):

@@ -4,7 +4,7 @@ The effectiveness matrix is geometry and lives with the airframe
 (:func:`morphquad.airframe.effectiveness_matrix`, re-exported here). The wrench is
 ``F = [f, tau_x, tau_y, tau_z]``: total thrust ``f`` (N, along body -z) and the torques about
 the current CoG (N m, FRD body axes). ``F = M(theta) Omega`` with
-``Omega = [omega_1^2, ..., omega_4^2]`` ((rad/s)^2). Rows (NOTES.md C11):
+``Omega = [omega_1^2, ..., omega_4^2]`` ((rad/s)^2). Rows (docs/paper-notes.md C11):
 
 * thrust: ``c_t eta_i``;
 * ``tau_x = -c_t eta_i (y_i - y_cog)`` and ``tau_y = c_t eta_i (x_i - x_cog)`` from

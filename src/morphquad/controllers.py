@@ -4,7 +4,7 @@ Each channel is ``x'' = f + b u`` (paper Eq. 16, 20). The ADRC law is paper Eq. 
 
     u = (-Kp e - Kd e' - z1 + x_d'') / b,      e = x - x_d
 
-and the PD baseline is the same law without ``z1``. The cascade (NOTES.md C13): an outer
+and the PD baseline is the same law without ``z1``. The cascade (docs/paper-notes.md C13): an outer
 position loop (PD by default, ADRC optional) produces acceleration commands ``a_d`` (NED); they
 map exactly to a thrust ``f = m |g e3 - a_d|`` and attitude set points (roll, pitch) at the
 commanded yaw; inner attitude channels (ADRC or PD) produce torques with ``b`` from
@@ -130,7 +130,7 @@ class ADRCChannel(AbstractChannelController):
         kp: proportional gain (1/s^2).
         kd: derivative gain (1/s).
         rate_source: ``"measured"`` rate (default) or ``"observer"`` estimate ``x2_hat`` for e'
-            (NOTES.md C14).
+            (docs/paper-notes.md C14).
         angle: wrap the error to [-pi, pi) (yaw); the observer then sees an unwrapped angle.
     """
 
@@ -171,7 +171,7 @@ class ADRCChannel(AbstractChannelController):
 
 
 # --------------------------------------------------------------------------------------------
-# Attitude set points from acceleration commands (NOTES.md C13)
+# Attitude set points from acceleration commands (docs/paper-notes.md C13)
 
 
 def attitude_from_acceleration(
@@ -359,7 +359,7 @@ class CascadeController(eqx.Module):
             alloc = self.allocator(af, meas.arm_angle, wrench, matrix=m)
         cmd = alloc.rotor_speed
         # Input applied over the next sample: with rotor lag, the modelled speeds at mid-sample
-        # (NOTES.md section 5), else the commands themselves.
+        # (docs/paper-notes.md section 5), else the commands themselves.
         tau_m = af.rotor_time_constant
         lag = tau_m > 0
         decay = jnp.exp(-0.5 * self.dt / jnp.where(lag, tau_m, 1.0))

@@ -5,7 +5,7 @@ and vmap-able over ``t`` and over parameters (a field of shape ``(B,)`` gives va
 Contract for a new signal: ``__call__(t)`` maps a time in s (any shape) to values of shape
 ``broadcast(t.shape, parameter shapes)`` in the unit of the quantity, in pure jnp; ``__check_init__``
 validates concrete parameters with :class:`~morphquad.errors.ConfigError` (tracers are skipped).
-Channel disturbances are angular accelerations in rad/s^2 added to ``x'' = f + b u + d`` (NOTES.md §1).
+Channel disturbances are angular accelerations in rad/s^2 added to ``x'' = f + b u + d`` (docs/paper-notes.md §1).
 """
 
 from __future__ import annotations
@@ -208,7 +208,7 @@ def _stack(signals: Sequence[AbstractSignal], t: ArrayLike) -> Array:
 
 
 class ChannelDisturbance(eqx.Module):
-    """External angular accelerations on the roll, pitch, yaw channels, rad/s^2 (NOTES.md §1).
+    """External angular accelerations on the roll, pitch, yaw channels, rad/s^2 (docs/paper-notes.md §1).
 
     Attributes:
         roll, pitch, yaw: signals in rad/s^2 (default :class:`Zero`).

@@ -196,7 +196,7 @@ class _Ramp(AbstractMorphSchedule):
 class LinearRamp(_Ramp):
     """Linear motion from ``start`` at ``t0`` to ``end`` at ``t1``, constant outside (paper Fig. 3).
 
-    The velocity jumps at ``t0`` and ``t1`` (NOTES.md C16: a GPI observer sees impulsive f'''' there).
+    The velocity jumps at ``t0`` and ``t1`` (docs/paper-notes.md C16: a GPI observer sees impulsive f'''' there).
 
     Attributes:
         start: arm angles before ``t0``, rad, shape ``(4,)``.
@@ -399,7 +399,7 @@ def schedule_from_config(
                 f"{section}.rate_deg_s",
                 rate,
                 "a rate > 0 in deg/s",
-                "e.g. 45 (NOTES.md §3)",
+                "e.g. 45 (docs/paper-notes.md §3)",
                 source,
             )
         return ServoStep.from_deg(start, end, t0, rate)

@@ -9,9 +9,9 @@ controller running at ``1/dt`` Hz calls :meth:`AbstractObserver.step` once per s
 
 - :class:`GPIObserver`: the generalized proportional integral observer of Eq. 17 with ``m`` extended
   states ``z1..zm`` (``z1`` estimates ``f``, ``z_j`` its ``(j-1)``-th derivative). Default gains are the
-  binomial coefficients of ``(s + w0)^(m+2)`` (NOTES.md C1); the paper's printed gains are available
+  binomial coefficients of ``(s + w0)^(m+2)`` (docs/paper-notes.md C1); the paper's printed gains are available
   through :func:`paper_gains` only to show that they are unstable.
-- :func:`ESO`: Gao's linear extended state observer, a GPI observer with ``m = 1`` (NOTES.md C3).
+- :func:`ESO`: Gao's linear extended state observer, a GPI observer with ``m = 1`` (docs/paper-notes.md C3).
 - :class:`NonlinearESO`: Han's nonlinear ESO with ``fal`` gains, the comparison option.
 
 Internal state layout of the GPI observer (a jax array of shape ``(..., m + 3)``)::
@@ -145,7 +145,7 @@ def paper_gains(bandwidth: float = 50.0) -> np.ndarray:
     """The gains printed in He et al. 2023 (section 4): ``6w0, 15w0^2, 13w0^3, 15w0, 6w0, w0``.
 
     They are **unstable**: ``s^6 + 6w0 s^5 + 15w0^2 s^4 + 13w0^3 s^3 + 15w0 s^2 + 6w0 s + w0`` has roots
-    with positive real part (NOTES.md C1). ``GPIObserver(gains=paper_gains())`` raises
+    with positive real part (docs/paper-notes.md C1). ``GPIObserver(gains=paper_gains())`` raises
     :class:`~morphquad.errors.ObserverDesignError`; pass ``allow_unstable=True`` to reproduce the paper.
 
     Args:
@@ -217,7 +217,7 @@ class GPIObserver(AbstractObserver):
       stable iff every continuous pole ``p`` has ``|1 + dt p| < 1`` (``w0 dt < 2`` for binomial gains).
 
     Args:
-        extended_states: number ``m >= 1`` of extended states (4 in the paper, NOTES.md C2).
+        extended_states: number ``m >= 1`` of extended states (4 in the paper, docs/paper-notes.md C2).
         bandwidth: ``w0``, rad/s; ignored for the poles when ``gains`` is given.
         dt: sample time, s.
         discretization: ``"zoh"`` or ``"euler"``.
@@ -425,7 +425,7 @@ def ESO(
 ) -> GPIObserver:
     """Gao's linear extended state observer: a :class:`GPIObserver` with one extended state.
 
-    Gains are the coefficients of ``(s + w0)^3``: ``3 w0, 3 w0^2, w0^3`` (NOTES.md C3).
+    Gains are the coefficients of ``(s + w0)^3``: ``3 w0, 3 w0^2, w0^3`` (docs/paper-notes.md C3).
 
     Args:
         bandwidth: ``w0``, rad/s.

@@ -13,7 +13,7 @@ field              shape  meaning
 ``arm_angle``      (4,)   arm angles ``theta_i`` (rad)
 =================  =====  =========================================================
 
-Equations (NOTES.md C7, C8), with ``J(theta)`` about the CoG and ``H_a`` the arms' internal
+Equations (docs/paper-notes.md C7, C8), with ``J(theta)`` about the CoG and ``H_a`` the arms' internal
 angular momentum (optional, :func:`morphquad.airframe.internal_angular_momentum`)::
 
     p' = v

@@ -45,7 +45,11 @@ VARIABLES: dict[str, tuple[str, str, tuple[str, ...] | None]] = {
     "est_x1": ("rad", "observer estimate of each attitude angle", RPY),
     "est_x2": ("rad/s", "observer estimate of each attitude rate", RPY),
     "est_f": ("rad/s^2", "observer lumped-disturbance estimate z1", RPY),
-    "f_true": ("rad/s^2", "true lumped disturbance x2' - b u - d_ext (NOTES.md C15)", RPY),
+    "f_true": (
+        "rad/s^2",
+        "true lumped disturbance x2' - b u - d_ext (docs/paper-notes.md C15)",
+        RPY,
+    ),
     "d_ext": ("rad/s^2", "external channel disturbance", RPY),
     "saturated": ("1", "rotor at a speed limit", ROTORS),
     "yaw_limited": ("1", "allocation reduced the yaw torque", None),

@@ -15,8 +15,8 @@ motor  direction ``u_i(theta)``    heading ``psi_i``
 
 so ``theta = 45 deg`` on every arm is the X shape (motor 1 front-left at (+x, -y)) and
 ``theta = (0, 90, 0, 90) deg`` is the H shape. The motor sits at ``hinge_i + l u_i`` and the arm's
-CoG at ``hinge_i + l1 u_i`` (NOTES.md C4). The arm inertia is rotated by its heading
-(NOTES.md C5) and the parallel-axis tensor is the full ``m (|d|^2 I - d d^T)`` (C6); the paper's
+CoG at ``hinge_i + l1 u_i`` (docs/paper-notes.md C4). The arm inertia is rotated by its heading
+(docs/paper-notes.md C5) and the parallel-axis tensor is the full ``m (|d|^2 I - d d^T)`` (C6); the paper's
 variants are the static options ``arm_rotation="paper"``, ``inertia_model="diagonal"`` and
 ``motor_offset="paper"``.
 

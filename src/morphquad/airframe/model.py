@@ -23,7 +23,7 @@ __all__ = ["HEADING0", "HINGE_SIGNS", "Airframe", "require_airframe"]
 HEADING0 = np.array([0.0, np.pi / 2, np.pi, -np.pi / 2])
 """Arm heading (rad, about body z) of arm ``i`` at ``theta_i = 0``; heading = HEADING0 - theta."""
 HINGE_SIGNS = np.array([[1.0, -1.0], [1.0, 1.0], [-1.0, 1.0], [-1.0, -1.0]])
-"""Quadrant of each hinge: (+h, -h), (+h, +h), (-h, +h), (-h, -h) (NOTES.md section 3)."""
+"""Quadrant of each hinge: (+h, -h), (+h, +h), (-h, +h), (-h, -h) (docs/paper-notes.md section 3)."""
 
 
 InertiaModel = Literal["full", "diagonal"]

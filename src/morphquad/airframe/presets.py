@@ -340,7 +340,7 @@ def check_reachable_shapes(af: Airframe, source: str | None = None) -> None:
     (in yaw too) and total inertia positive definite.
 
     With alternating spins (``s1 = s3 = -s2 = -s4``) the allocation matrix is singular iff the two
-    same-spin diagonals are parallel: ``det M = -2 c_t^3 c_m (r1 - r3) x (r2 - r4)`` (NOTES.md
+    same-spin diagonals are parallel: ``det M = -2 c_t^3 c_m (r1 - r3) x (r2 - r4)`` (docs/paper-notes.md
     section 4), a fault of the hinges or arm limits. With any other spin pattern the determinant
     is evaluated directly; where it vanishes the yaw row is a combination of the thrust and
     roll/pitch rows (e.g. spins (1, 1, -1, -1) in the X shape), a fault of ``rotors.spin``.

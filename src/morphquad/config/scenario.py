@@ -131,7 +131,7 @@ def _loop(value: Any, field: str, literal: Any) -> None:
 
 @dataclasses.dataclass(frozen=True)
 class ControllerConfig:
-    """Controller settings of a scenario (defaults: NOTES.md section 3 and C9, C13, C14).
+    """Controller settings of a scenario (defaults: docs/paper-notes.md section 3 and C9, C13, C14).
 
     Attributes:
         attitude: ``"adrc"`` (Eq. 21 with :attr:`observer`) or ``"pd"`` (the paper's baseline).

@@ -72,7 +72,7 @@ class SimLog(eqx.Module):
     """Controller observer's lumped-disturbance estimate ``z1`` per channel (rad/s^2), (3,)."""
     f_true: Array
     """True lumped disturbance ``x2' - b u - d_ext`` of each attitude channel (rad/s^2), (3,)
-    (NOTES.md C15), from the plant's own derivative with the torque actually applied."""
+    (docs/paper-notes.md C15), from the plant's own derivative with the torque actually applied."""
     d_ext: Array
     """External channel disturbance (rad/s^2) at mid-sample, (3,)."""
     saturated: Array

@@ -1,7 +1,7 @@
 """The stages of one control sample: small pure functions, each with one job.
 
 :func:`~morphquad.sim.run_model` runs, at each sample ``t = k dt`` (s), the stages of a
-:class:`Stages` tuple in this order (NOTES.md C15, section 5):
+:class:`Stages` tuple in this order (docs/paper-notes.md C15, section 5):
 
 1. :func:`measure` the plant (position, velocity, ZYX Euler angles and rates, arm angles) with
    optional Gaussian noise;
