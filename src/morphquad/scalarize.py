@@ -390,6 +390,8 @@ class _Evaluator:
             return tuple(outs.typed(outs.flatten(res)))
 
         args = [x for x, t in zip(flat_in, traced, strict=True) if t]
+        if not args:  # all operands constant: nothing to differentiate
+            return outs.unflatten(list(primal()))
         if prim.name == "custom_jvp_call":
             f = jax.custom_jvp(primal)
 
