@@ -314,7 +314,19 @@ def test_strict_mode_refuses_an_unlisted_fallback(monkeypatch):
         jax.make_jaxpr(scalarize(long_scan))(V3)
 
 
-@pytest.mark.parametrize("which", ["montecarlo", "gusty", "lagged-hover", "custom", "paper-morph"])
+_SLOW = pytest.mark.slow  # ~10 s of tracing each on 2 cores; the first three cover most features
+
+
+@pytest.mark.parametrize(
+    "which",
+    [
+        "montecarlo",
+        "gusty",
+        "custom",
+        pytest.param("lagged-hover", marks=_SLOW),
+        pytest.param("paper-morph", marks=_SLOW),
+    ],
+)
 def test_models_pass_strict_mode(which):
     # tracing only (no compile): every operation of the scalarised model on small arrays has a
     # rule; features: waypoints/searchsorted (montecarlo), wind and noise (gusty), rotor lag,
@@ -364,7 +376,7 @@ def test_auto_layout_scalarises_on_cpu_only(monkeypatch):
 # -- a Monte-Carlo gradient through a whole scalarised batch -------------------------------------
 
 
-@pytest.mark.slow  # two gradient compiles of the closed loop (~3.5 min on 2 cores)
+@pytest.mark.slow  # two gradient compiles of the closed loop (~4.5 min on 2 shared cores)
 def test_monte_carlo_gradient_scalarised_equals_array_and_finite_differences():
     model = build_model(SCENARIO.replace(duration=0.2))
     keys = jax.vmap(jax.random.PRNGKey)(jnp.arange(2))
