@@ -159,12 +159,8 @@ def _as_array(value: Any, kind: str, field: str, source: str | None) -> np.ndarr
     return arr
 
 
-def airframe_from_dict(data: dict[str, Any], source: str | None = None) -> Airframe:
-    """Build and validate an airframe from the TOML layout of ``presets/default.toml``.
-
-    Raises:
-        ConfigError: naming the field, the value and what was expected.
-    """
+def _check_keys(data: dict[str, Any], source: str | None) -> None:
+    """Reject unknown sections and keys, and sections that are not tables."""
     for section, value in data.items():
         if section in _SCHEMA[""]:
             continue
@@ -177,6 +173,10 @@ def airframe_from_dict(data: dict[str, Any], source: str | None = None) -> Airfr
         for key in value:
             if key not in _SCHEMA[section]:
                 raise unknown_key_error(key, _SCHEMA[section], section, source)
+
+
+def _merged_sections(data: dict[str, Any], source: str | None) -> dict[str, dict[str, Any]]:
+    """Each section's defaults overlaid with ``data``; raises on a missing required key."""
     cfg: dict[str, dict[str, Any]] = {}
     for section in _SCHEMA:
         if not section:
@@ -192,6 +192,18 @@ def airframe_from_dict(data: dict[str, Any], source: str | None = None) -> Airfr
                     f"add {key} = ... under [{section}]",
                     source,
                 )
+    return cfg
+
+
+def _field(
+    cfg: dict[str, dict[str, Any]], section: str, key: str, source: str | None
+) -> np.ndarray:
+    """The value of ``[section] key`` as an array of the schema's shape."""
+    return _as_array(cfg[section][key], _SCHEMA[section][key], f"{section}.{key}", source)
+
+
+def _hinge_points(cfg: dict[str, dict[str, Any]], source: str | None) -> np.ndarray:
+    """Hinge points in the body frame FRD, shape ``(4, 3)``, m: given, or from an offset and heights."""
     arms = cfg["arms"]
     if "hinges" in arms and "hinge_offset" in arms:
         raise ConfigError(
@@ -209,42 +221,46 @@ def airframe_from_dict(data: dict[str, Any], source: str | None = None) -> Airfr
             "add hinge_offset = h (m) or hinges = [[x, y, z], ...]",
             source,
         )
-
-    def get(section: str, key: str) -> np.ndarray:
-        return _as_array(cfg[section][key], _SCHEMA[section][key], f"{section}.{key}", source)
-
-    def positive(section: str, key: str, arr: np.ndarray, allow_zero: bool = False) -> None:
-        # the validators of morphquad.config (the Airframe constructor and Monte-Carlo draws)
-        check(arr, f"{section}.{key}", NONNEG if allow_zero else POSITIVE, source)
-
     if "hinges" in arms:
-        hinge = get("arms", "hinges")
-    else:
-        h = get("arms", "hinge_offset")
-        positive("arms", "hinge_offset", h, allow_zero=True)
-        heights = get("arms", "heights")
-        hinge = np.concatenate([float(h) * HINGE_SIGNS, heights[:, None]], 1)
+        return _field(cfg, "arms", "hinges", source)
+    h = _field(cfg, "arms", "hinge_offset", source)
+    # the validators of morphquad.config (the Airframe constructor and Monte-Carlo draws)
+    check(h, "arms.hinge_offset", NONNEG, source)
+    heights = _field(cfg, "arms", "heights", source)
+    return np.concatenate([float(h) * HINGE_SIGNS, heights[:, None]], 1)
+
+
+# (section, key, zero allowed): the scalar and per-rotor fields that must be positive
+_POSITIVE_FIELDS = [
+    ("body", "mass", False),
+    ("arms", "mass", False),
+    ("motors", "mass", False),
+    ("arms", "motor_distance", False),
+    ("arms", "cog_distance", True),
+    ("rotors", "thrust_coefficient", False),
+    ("rotors", "torque_coefficient", False),
+    ("rotors", "efficiency", False),
+    ("rotors", "speed_min", True),
+    ("rotors", "speed_max", False),
+    ("rotors", "time_constant", True),
+    ("servos", "rate_max_deg", False),
+    ("servos", "time_constant", True),
+]
+
+
+def _positive_values(cfg: dict[str, dict[str, Any]], source: str | None) -> dict[str, np.ndarray]:
+    """The fields of ``_POSITIVE_FIELDS``, checked, keyed ``"section.key"``."""
     values: dict[str, np.ndarray] = {}
-    for section, key, zero_ok in [
-        ("body", "mass", False),
-        ("arms", "mass", False),
-        ("motors", "mass", False),
-        ("arms", "motor_distance", False),
-        ("arms", "cog_distance", True),
-        ("rotors", "thrust_coefficient", False),
-        ("rotors", "torque_coefficient", False),
-        ("rotors", "efficiency", False),
-        ("rotors", "speed_min", True),
-        ("rotors", "speed_max", False),
-        ("rotors", "time_constant", True),
-        ("servos", "rate_max_deg", False),
-        ("servos", "time_constant", True),
-    ]:
-        arr = get(section, key)
-        positive(section, key, arr, zero_ok)
+    for section, key, zero_ok in _POSITIVE_FIELDS:
+        arr = _field(cfg, section, key, source)
+        # the validators of morphquad.config (the Airframe constructor and Monte-Carlo draws)
+        check(arr, f"{section}.{key}", NONNEG if zero_ok else POSITIVE, source)
         values[f"{section}.{key}"] = arr
-    spin = get("rotors", "spin")
-    check(spin, "rotors.spin", SPIN, source)
+    return values
+
+
+def _check_speed_order(values: dict[str, np.ndarray], source: str | None) -> None:
+    """Raise unless the rotor speed limits (rad/s) are ordered, min below max."""
     if values["rotors.speed_min"] >= values["rotors.speed_max"]:
         raise ConfigError(
             "rotors.speed_min",
@@ -253,7 +269,16 @@ def airframe_from_dict(data: dict[str, Any], source: str | None = None) -> Airfr
             "order the limits",
             source,
         )
-    arm_min, arm_max = get("arms", "min_deg"), get("arms", "max_deg")
+
+
+def _arm_limits(
+    cfg: dict[str, dict[str, Any]], source: str | None
+) -> tuple[np.ndarray, np.ndarray]:
+    """The arm-angle limits ``(min, max)`` in degrees, ordered and within [-180, 180]."""
+    arm_min, arm_max = (
+        _field(cfg, "arms", "min_deg", source),
+        _field(cfg, "arms", "max_deg", source),
+    )
     if arm_min >= arm_max:
         raise ConfigError(
             "arms.min_deg",
@@ -270,12 +295,24 @@ def airframe_from_dict(data: dict[str, Any], source: str | None = None) -> Airfr
             None,
             source,
         )
-    body_j = get("body", "inertia")
+    return arm_min, arm_max
+
+
+def _inertias(
+    cfg: dict[str, dict[str, Any]], source: str | None
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Body inertia ``(3, 3)`` and the arms' and motors' principal moments, kg m^2, checked."""
+    body_j = _field(cfg, "body", "inertia", source)
     check(body_j, "body.inertia", BODY_INERTIA, source)
-    arm_j = get("arms", "inertia")
-    motor_j = get("motors", "inertia")
+    arm_j = _field(cfg, "arms", "inertia", source)
+    motor_j = _field(cfg, "motors", "inertia", source)
     check(arm_j, "arms.inertia", PRINCIPAL_INERTIA, source)
     check(motor_j, "motors.inertia", PRINCIPAL_INERTIA, source)
+    return body_j, arm_j, motor_j
+
+
+def _model_options(cfg: dict[str, dict[str, Any]], source: str | None) -> dict[str, Any]:
+    """The ``[model]`` choices as ``Airframe`` keywords, checked and named by their TOML key."""
     model = cfg["model"]
     options = {
         "inertia_model": model["inertia"],
@@ -287,38 +324,66 @@ def airframe_from_dict(data: dict[str, Any], source: str | None = None) -> Airfr
     except ConfigError as exc:
         key = {"inertia_model": "inertia"}.get(exc.field, exc.field)
         raise ConfigError(f"model.{key}", exc.value, exc.expected, None, source) from None
+    return options
 
-    def to_jax(x: Any) -> Array:
-        # JAX's default float: float64 with jax_enable_x64, else float32 (no warning)
-        return jnp.asarray(np.asarray(x, dtype=float), dtype=float)
 
+def _to_jax(x: Any) -> Array:
+    # JAX's default float: float64 with jax_enable_x64, else float32 (no warning)
+    return jnp.asarray(np.asarray(x, dtype=float), dtype=float)
+
+
+def airframe_from_dict(data: dict[str, Any], source: str | None = None) -> Airframe:
+    """Build and validate an airframe from the TOML layout of ``presets/default.toml``.
+
+    Args:
+        data: the parsed TOML tables (``[body]``, ``[arms]``, ``[motors]``, ``[rotors]``,
+            ``[servos]``, ``[model]``) and the top-level ``name``; SI units, degrees only in
+            keys ending ``_deg``.
+        source: the file the data came from, named in error messages; None for none.
+
+    Returns:
+        The airframe, its reachable shapes checked by :func:`check_reachable_shapes`.
+
+    Raises:
+        ConfigError: naming the field, the value and what was expected.
+    """
+    _check_keys(data, source)
+    cfg = _merged_sections(data, source)
+    hinge = _hinge_points(cfg, source)
+    values = _positive_values(cfg, source)
+    spin = _field(cfg, "rotors", "spin", source)
+    check(spin, "rotors.spin", SPIN, source)
+    _check_speed_order(values, source)
+    arm_min, arm_max = _arm_limits(cfg, source)
+    body_j, arm_j, motor_j = _inertias(cfg, source)
+    options = _model_options(cfg, source)
     names = {k: toml for k, (toml, _, _) in AIRFRAME_FIELDS.items()}
     names.update(
         servo_rate_max="servos.rate_max_deg", arm_min="arms.min_deg", arm_max="arms.max_deg"
     )
     try:
         af = Airframe(
-            hinge_b=to_jax(hinge),
-            motor_distance=to_jax(values["arms.motor_distance"]),
-            arm_cog_distance=to_jax(values["arms.cog_distance"]),
-            body_mass=to_jax(values["body.mass"]),
-            body_cog_b=to_jax(get("body", "cog")),
-            body_inertia=to_jax(body_j),
-            arm_mass=to_jax(values["arms.mass"]),
-            arm_inertia=to_jax(np.broadcast_to(arm_j, (4, 3))),
-            motor_mass=to_jax(values["motors.mass"]),
-            motor_inertia=to_jax(np.broadcast_to(motor_j, (4, 3))),
-            thrust_coefficient=to_jax(values["rotors.thrust_coefficient"]),
-            torque_coefficient=to_jax(values["rotors.torque_coefficient"]),
-            thrust_efficiency=to_jax(values["rotors.efficiency"]),
-            yaw_sign=to_jax(spin),
-            rotor_speed_min=to_jax(values["rotors.speed_min"]),
-            rotor_speed_max=to_jax(values["rotors.speed_max"]),
-            rotor_time_constant=to_jax(values["rotors.time_constant"]),
-            servo_rate_max=to_jax(np.deg2rad(values["servos.rate_max_deg"])),
-            servo_time_constant=to_jax(values["servos.time_constant"]),
-            arm_min=to_jax(np.deg2rad(arm_min)),
-            arm_max=to_jax(np.deg2rad(arm_max)),
+            hinge_b=_to_jax(hinge),
+            motor_distance=_to_jax(values["arms.motor_distance"]),
+            arm_cog_distance=_to_jax(values["arms.cog_distance"]),
+            body_mass=_to_jax(values["body.mass"]),
+            body_cog_b=_to_jax(_field(cfg, "body", "cog", source)),
+            body_inertia=_to_jax(body_j),
+            arm_mass=_to_jax(values["arms.mass"]),
+            arm_inertia=_to_jax(np.broadcast_to(arm_j, (4, 3))),
+            motor_mass=_to_jax(values["motors.mass"]),
+            motor_inertia=_to_jax(np.broadcast_to(motor_j, (4, 3))),
+            thrust_coefficient=_to_jax(values["rotors.thrust_coefficient"]),
+            torque_coefficient=_to_jax(values["rotors.torque_coefficient"]),
+            thrust_efficiency=_to_jax(values["rotors.efficiency"]),
+            yaw_sign=_to_jax(spin),
+            rotor_speed_min=_to_jax(values["rotors.speed_min"]),
+            rotor_speed_max=_to_jax(values["rotors.speed_max"]),
+            rotor_time_constant=_to_jax(values["rotors.time_constant"]),
+            servo_rate_max=_to_jax(np.deg2rad(values["servos.rate_max_deg"])),
+            servo_time_constant=_to_jax(values["servos.time_constant"]),
+            arm_min=_to_jax(np.deg2rad(arm_min)),
+            arm_max=_to_jax(np.deg2rad(arm_max)),
             name=str(data.get("name", "custom")),
             **options,
         )
