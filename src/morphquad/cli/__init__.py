@@ -62,7 +62,15 @@ def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="morphquad", description=(__doc__ or "").splitlines()[0])
     p.add_argument("--version", action="version", version=_version(), help="print the version")
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    # -- airframe (cli/airframe.py)
+    _add_airframe(sub)
+    _add_list_check_run(sub)
+    _add_reproduce(sub)
+    _add_montecarlo(sub)
+    return p
+
+
+def _add_airframe(sub: argparse._SubParsersAction[_Parser]) -> None:
+    """The ``airframe`` subcommand (cli/airframe.py)."""
     a = sub.add_parser("airframe", help="mass properties and allocation of an airframe")
     a.add_argument("airframe", nargs="?", default="default", help="preset name or TOML file")
     a.add_argument(
@@ -75,7 +83,10 @@ def build_parser() -> argparse.ArgumentParser:
         "arm limits, e.g. --arms-deg 0 45 45 45",
     )
     a.add_argument("--json", action="store_true", help="machine-readable output")
-    # -- list / check / run (cli/run.py over runner.py)
+
+
+def _add_list_check_run(sub: argparse._SubParsersAction[_Parser]) -> None:
+    """The ``list``, ``check`` and ``run`` subcommands (cli/run.py over runner.py)."""
     sub.add_parser("list", help="built-in airframes and scenarios")
     c = sub.add_parser("check", help="validate a scenario file without running it")
     c.add_argument("scenario", help="scenario name or TOML file")
@@ -91,7 +102,10 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument(
         "--overwrite", action="store_true", help="replace results of an earlier run in --out"
     )
-    # -- reproduce (cli/reproduce.py)
+
+
+def _add_reproduce(sub: argparse._SubParsersAction[_Parser]) -> None:
+    """The ``reproduce`` subcommand (cli/reproduce.py)."""
     rp = sub.add_parser("reproduce", help="reproduce every result of the paper")
     rp.add_argument("--out", default="reproduce-out", help="output folder")
     rp.add_argument("--no-progress", action="store_true", help="no progress display")
@@ -99,7 +113,10 @@ def build_parser() -> argparse.ArgumentParser:
         "--quick", action="store_true", help="shorter runs (8.5 s instead of 15 s), same figures"
     )
     rp.add_argument("--overwrite", action="store_true", help="replace an earlier report in --out")
-    # -- montecarlo (cli/montecarlo.py)
+
+
+def _add_montecarlo(sub: argparse._SubParsersAction[_Parser]) -> None:
+    """The ``montecarlo`` subcommand (cli/montecarlo.py)."""
     mc = sub.add_parser("montecarlo", help="Monte-Carlo study of a scenario")
     mc.add_argument("scenario", help="scenario name or TOML file")
     mc.add_argument("--runs", type=int, default=100, help="number of runs")
@@ -142,7 +159,6 @@ def build_parser() -> argparse.ArgumentParser:
         help="compiled layout of the batch: scalar is faster per step, slower to compile "
         "(auto: scalar from 2e7 drone-steps)",
     )
-    return p
 
 
 def enable_float64() -> None:

@@ -38,7 +38,7 @@ from .batch import (
     _scalarized,
     compute_chunk,
 )
-from .vary import _vary_dict, parse_vary, resolve_vary
+from .vary import VarySpec, _vary_dict, parse_vary, resolve_vary
 
 __all__ = [
     "Executor",
@@ -319,12 +319,43 @@ def run_study(
     # leaves no manifest behind (nor does any later failure before the first chunk is saved).
     # An invalid draw is not checked here: it is a run's status (INVALID_PARAMETERS).
     resolve_vary(scenario, [s.text for s in specs])
+    manifest = _study_manifest(
+        scenario, scenario_source, int(n_runs), int(seed), specs, size, n_chunks, layout
+    )
+    study = manifest["study"]
+    _refuse_other_study(out, manifest, overwrite)
+    fresh = overwrite or not (out / "manifest.json").exists()
+    done = {} if fresh else _finished_chunks(out, n_chunks, size, int(n_runs), study)
+    todo = [c for c in range(n_chunks) if c not in done]
+    if max_chunks is not None:
+        todo = todo[: max(int(max_chunks), 0)]
+    task = _ChunkTask(scenario, int(n_runs), size, int(seed), tuple(s.text for s in specs), layout)
+    writer = _StudyWriter(out, manifest, fresh)
+    _run_chunks(task, todo, executor or _serial, writer, done, progress)
+    writer.start()
+    result = _merge(scenario, seed, specs, list(done.values()))
+    if len(done) == n_chunks:
+        write_report(result, out, figures=figures)
+    return result
+
+
+def _study_manifest(
+    scenario: Scenario,
+    scenario_source: str | None,
+    n_runs: int,
+    seed: int,
+    specs: Sequence[VarySpec],
+    size: int,
+    n_chunks: int,
+    layout: Layout,
+) -> dict[str, Any]:
+    """The manifest of a study, with ``"study"``: the hash of everything but the scenario's name."""
     manifest: dict[str, Any] = {
         "format": _FORMAT,
         "scenario": scenario_source or scenario.name,
         "fingerprint": scenario_fingerprint(scenario),
-        "runs": int(n_runs),
-        "seed": int(seed),
+        "runs": n_runs,
+        "seed": seed,
         "vary": _vary_dict(specs),
         "chunk_size": size,
         "n_chunks": n_chunks,
@@ -334,28 +365,39 @@ def run_study(
         "layout": layout,
         "morphquad_version": version.__version__,
     }
-    study = _digest({k: v for k, v in manifest.items() if k != "scenario"})
-    manifest["study"] = study
+    manifest["study"] = _digest({k: v for k, v in manifest.items() if k != "scenario"})
+    return manifest
+
+
+def _refuse_other_study(out: Path, manifest: dict[str, Any], overwrite: bool) -> None:
+    """Raise if ``out`` holds a study other than ``manifest``'s, unless ``overwrite``."""
     mpath = out / "manifest.json"
-    if mpath.exists():
-        try:
-            old = json.loads(mpath.read_text())
-            diff = _manifest_diff(old, manifest) if old.get("study") != study else []
-        except (OSError, ValueError, AttributeError, TypeError):
-            old, diff = {}, ["manifest.json (unreadable: truncated or not a study manifest)"]
-        if old.get("study") != study and not diff:
-            diff = ["the study hash"]
-        if diff and not overwrite:
-            raise ConfigError(
-                "out",
-                str(out),
-                "a new folder or the folder of this same study",
-                f"it holds another study (differs in {', '.join(diff)}); add --overwrite "
-                "(overwrite=True) to recompute it there, or choose another --out",
-            )
-    fresh = overwrite or not mpath.exists()
+    if not mpath.exists():
+        return
+    study = manifest["study"]
+    try:
+        old = json.loads(mpath.read_text())
+        diff = _manifest_diff(old, manifest) if old.get("study") != study else []
+    except (OSError, ValueError, AttributeError, TypeError):
+        old, diff = {}, ["manifest.json (unreadable: truncated or not a study manifest)"]
+    if old.get("study") != study and not diff:
+        diff = ["the study hash"]
+    if diff and not overwrite:
+        raise ConfigError(
+            "out",
+            str(out),
+            "a new folder or the folder of this same study",
+            f"it holds another study (differs in {', '.join(diff)}); add --overwrite "
+            "(overwrite=True) to recompute it there, or choose another --out",
+        )
+
+
+def _finished_chunks(
+    out: Path, n_chunks: int, size: int, n_runs: int, study: str
+) -> dict[int, dict[str, Any]]:
+    """The chunks of this study already on disk, by index; a bad one is removed (and reported)."""
     done: dict[int, dict[str, Any]] = {}
-    for c in range(0 if fresh else n_chunks):
+    for c in range(n_chunks):
         expect = min(size, n_runs - c * size)
         p = _chunk_path(out, c)
         if not p.exists():
@@ -366,39 +408,54 @@ def run_study(
             p.unlink(missing_ok=True)
         else:
             done[c] = res
+    return done
 
-    def start() -> None:
-        # A new study is written when its first chunk has been computed: a failure before that
-        # (an invalid draw, an unreachable worker, Ctrl-C) leaves the folder as it was. Then
-        # the old study goes (manifest first) and the new manifest is written.
-        nonlocal fresh
-        if fresh:
-            _clear_study(out)
-            out.mkdir(parents=True, exist_ok=True)
-            _write_atomic(mpath, json.dumps(manifest, indent=2))
-            fresh = False
 
-    todo = [c for c in range(n_chunks) if c not in done]
-    if max_chunks is not None:
-        todo = todo[: max(int(max_chunks), 0)]
-    bar = _Progress(int(n_runs), sum(r["index"].size for r in done.values()), progress)
-    task = _ChunkTask(scenario, int(n_runs), size, int(seed), tuple(s.text for s in specs), layout)
+class _StudyWriter:
+    """Writes a new study's manifest when its first chunk is done, and then each chunk.
+
+    A failure before the first chunk has been computed (an invalid draw, an unreachable worker,
+    Ctrl-C) leaves the folder as it was. Then the old study goes (manifest first) and the new
+    manifest is written.
+    """
+
+    def __init__(self, out: Path, manifest: dict[str, Any], fresh: bool) -> None:
+        self.out, self.manifest, self.fresh = out, manifest, fresh
+
+    def start(self) -> None:
+        """Replace whatever study the folder holds by this one's manifest (once)."""
+        if self.fresh:
+            _clear_study(self.out)
+            self.out.mkdir(parents=True, exist_ok=True)
+            _write_atomic(self.out / "manifest.json", json.dumps(self.manifest, indent=2))
+            self.fresh = False
+
+    def save(self, c: int, res: dict[str, Any]) -> None:
+        """Save chunk ``c`` (after :meth:`start`)."""
+        self.start()
+        _save_chunk(_chunk_path(self.out, c), res, self.manifest["study"])
+
+
+def _run_chunks(
+    task: _ChunkTask,
+    todo: Sequence[int],
+    executor: Executor,
+    writer: _StudyWriter,
+    done: dict[int, dict[str, Any]],
+    progress: bool,
+) -> None:
+    """Compute the chunks ``todo``, saving each and adding it to ``done`` as it arrives."""
+    bar = _Progress(task.n_runs, sum(r["index"].size for r in done.values()), progress)
     try:
-        for c, res in (executor or _serial)(task, todo):
-            start()
-            _save_chunk(_chunk_path(out, c), res, study)
+        for c, res in executor(task, todo):
+            writer.save(c, res)
             done[c] = res
             bar.update(int(res["index"].size))
     except KeyboardInterrupt:
         saved = sum(int(r["index"].size) for r in done.values())
-        raise StudyInterrupted(saved, int(n_runs), out) from None
+        raise StudyInterrupted(saved, task.n_runs, writer.out) from None
     finally:
         bar.close()
-    start()
-    result = _merge(scenario, seed, specs, list(done.values()))
-    if len(done) == n_chunks:
-        write_report(result, out, figures=figures)
-    return result
 
 
 @dataclasses.dataclass(frozen=True)

@@ -293,41 +293,17 @@ def _controller(cfg: Any, source: str | None) -> ControllerConfig:
         return ControllerConfig(**kw)
 
 
-# --------------------------------------------------------------------------------------------
-# Public API
-
-
-def scenario_from_dict(
-    data: Mapping[str, Any], source: str | None = None, base_dir: str | Path | None = None
-) -> Scenario:
-    """Build and validate a :class:`~morphquad.sim.Scenario` from the TOML layout.
-
-    Args:
-        data: the parsed TOML document (see ``docs/scenario-reference.md``).
-        source: where it came from (file name), for error messages.
-        base_dir: folder against which a relative ``airframe`` path is resolved (default: the
-            folder of ``source`` if it is a file, else the working directory).
-
-    Returns:
-        The scenario, in SI units.
-
-    Raises:
-        ConfigError: an unknown key (with the closest valid one suggested), a missing required
-            key, or a wrong type or value, naming the dotted field.
-    """
-    if not isinstance(data, Mapping):
-        raise ConfigError("scenario", data, "a table of scenario keys", None, source)
-    for key in data:
-        if key not in _TOP:
-            raise unknown_key_error(str(key), _TOP, "", source)
-    base: Path | None
+def _base_dir(source: str | None, base_dir: str | Path | None) -> Path | None:
+    """The folder a relative airframe path is resolved against (None: the working directory)."""
     if base_dir is not None:
-        base = Path(base_dir)
-    elif source is not None and Path(source).is_file():
-        base = Path(source).parent
-    else:
-        base = None
+        return Path(base_dir)
+    if source is not None and Path(source).is_file():
+        return Path(source).parent
+    return None
 
+
+def _timing(data: Mapping[str, Any], source: str | None) -> dict[str, Any]:
+    """The scenario's name, description, duration (s), sample time (s), substeps and seed."""
     kw: dict[str, Any] = {}
     default_name = Path(source).stem if source and source.endswith(".toml") else "custom"
     kw["name"] = _string(data.get("name", default_name), "name", source)
@@ -347,6 +323,13 @@ def scenario_from_dict(
     kw["dt"] = dt
     kw["plant_substeps"] = _integer(data.get("plant_substeps", 1), "plant_substeps", source, 1)
     kw["seed"] = _integer(data.get("seed", 0), "seed", source, 0)
+    return kw
+
+
+def _components(data: Mapping[str, Any], source: str | None, base: Path | None) -> dict[str, Any]:
+    """The scenario's airframes, drag, initial state, reference, morph, disturbances, wind,
+    noise, controller, plant and limits, each validated by its section's reader."""
+    kw: dict[str, Any] = {}
     kw["airframe"] = _airframe(data.get("airframe", "default"), "airframe", source, base)
     if "controller_airframe" in data:
         kw["controller_airframe"] = _airframe(
@@ -377,6 +360,38 @@ def scenario_from_dict(
         kw["plant"] = _plant(data["plant"], source)
     if "limits" in data:
         kw["limits"] = _limits(data["limits"], source)
+    return kw
+
+
+# --------------------------------------------------------------------------------------------
+# Public API
+
+
+def scenario_from_dict(
+    data: Mapping[str, Any], source: str | None = None, base_dir: str | Path | None = None
+) -> Scenario:
+    """Build and validate a :class:`~morphquad.sim.Scenario` from the TOML layout.
+
+    Args:
+        data: the parsed TOML document (see ``docs/scenario-reference.md``).
+        source: where it came from (file name), for error messages.
+        base_dir: folder against which a relative ``airframe`` path is resolved (default: the
+            folder of ``source`` if it is a file, else the working directory).
+
+    Returns:
+        The scenario, in SI units.
+
+    Raises:
+        ConfigError: an unknown key (with the closest valid one suggested), a missing required
+            key, or a wrong type or value, naming the dotted field.
+    """
+    if not isinstance(data, Mapping):
+        raise ConfigError("scenario", data, "a table of scenario keys", None, source)
+    for key in data:
+        if key not in _TOP:
+            raise unknown_key_error(str(key), _TOP, "", source)
+    kw = _timing(data, source)
+    kw.update(_components(data, source, _base_dir(source, base_dir)))
     try:
         return Scenario(**kw)
     except ConfigError as err:
