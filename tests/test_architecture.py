@@ -12,6 +12,9 @@ Rules (issue 10, "responsibilities where they belong"):
 4. ``morphquad.types`` and ``morphquad.version`` are the ground floor: they import nothing of
    morphquad; ``morphquad.distributed`` does not import the study, the study not the CLI.
 5. Importing morphquad leaves JAX's configuration alone; a short batch runs in float32.
+6. No function in ``src/morphquad`` is longer than 80 lines (``def`` to its last line, docstring
+   included): a longer one is split into named helpers with one job each.
+7. The installed package ships ``py.typed`` (PEP 561), so type checkers read its annotations.
 """
 
 from __future__ import annotations
@@ -237,6 +240,26 @@ def test_no_private_attribute_of_another_module():
             ):
                 bad.append(f"{module}:{node.lineno} reads {aliases[node.value.id]}.{node.attr}")
     assert bad == []
+
+
+MAX_FUNCTION_LINES = 80
+
+
+def test_no_function_over_80_lines():
+    long = []
+    for module, path in MODULES.items():
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef):
+                n = node.end_lineno - node.lineno + 1
+                if n > MAX_FUNCTION_LINES:
+                    long.append(f"{module}:{node.lineno} {node.name} ({n} lines)")
+    assert long == []
+
+
+def test_py_typed_ships():
+    from importlib.resources import files
+
+    assert (files("morphquad") / "py.typed").is_file()
 
 
 _BATCH = r"""

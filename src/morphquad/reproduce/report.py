@@ -1,5 +1,7 @@
-"""The report of ``morphquad reproduce``: :class:`Report`, the figures, ``report.md`` and
-``report.json``, and :func:`reproduce`, which runs everything and writes them."""
+"""The report of ``morphquad reproduce``: :class:`Report`, figures, ``report.md``, ``report.json``.
+
+:func:`reproduce` runs everything and writes them.
+"""
 
 from __future__ import annotations
 
@@ -158,6 +160,24 @@ def _configuration_md(cfg: dict[str, Any]) -> list[str]:
 
 def render_markdown(report: Report, descriptions: dict[str, str] | None = None) -> str:
     """The ``report.md`` text of a :class:`Report`."""
+    L = [
+        *_header_md(report),
+        *_verdicts_md(report),
+        *_estimation_md(report),
+        *_internal_part_md(report),
+        *_sine_md(report),
+        *_steps_noise_md(report),
+        *_position_md(report),
+        *_variants_md(report),
+        *_asym_md(report),
+        *_runs_md(report, descriptions),
+        *_configuration_md(report.configuration),
+    ]
+    return "\n".join(L)
+
+
+def _header_md(report: Report) -> list[str]:
+    """The title and the paragraph on how the report was made."""
     L: list[str] = []
     a = L.append
     a("# Reproduction of He et al. 2023 (GPI-observer ADRC for a morphing quadrotor)\n")
@@ -169,6 +189,13 @@ def render_markdown(report: Report, descriptions: dict[str, str] | None = None) 
         f"{report.configuration.get('mode', 'quick' if report.quick else 'full')} mode "
         "(see Configuration at the end).\n"
     )
+    return L
+
+
+def _verdicts_md(report: Report) -> list[str]:
+    """The verdict table, one row per claim, and each claim's conditions."""
+    L: list[str] = []
+    a = L.append
     a("## Verdicts\n")
     a("| Claim | Verdict | Measured |")
     a("|---|---|---|")
@@ -181,6 +208,13 @@ def render_markdown(report: Report, descriptions: dict[str, str] | None = None) 
             for cond in c["conditions"]:
                 a(f"- {cond}")
             a("")
+    return L
+
+
+def _estimation_md(report: Report) -> list[str]:
+    """The GPI-vs-ESO estimation table of Fig. 4 and 5 (rad/s^2, lags in s)."""
+    L: list[str] = []
+    a = L.append
     a("## Disturbance estimation: GPI (m = 4, w0 = 50) vs ESO (m = 1, w0 = 50)\n")
     a(
         f"Metrics from t = {T_FROM} s against the true lumped disturbance f_true + d_ext "
@@ -202,6 +236,13 @@ def render_markdown(report: Report, descriptions: dict[str, str] | None = None) 
                 f"{_fmt(g['lag_s'], 's')} | {_fmt(e['lag_s'], 's')} |"
             )
     a("")
+    return L
+
+
+def _internal_part_md(report: Report) -> list[str]:
+    """The lags and errors on the internal part of the disturbance alone, during the morph."""
+    L: list[str] = []
+    a = L.append
     ip = report.estimation.get("internal_part") or {}
     if ip:
         win = ip["window_s"]
@@ -224,6 +265,13 @@ def render_markdown(report: Report, descriptions: dict[str, str] | None = None) 
                 f"{_fmt(m['true_rms'])} |"
             )
         a("")
+    return L
+
+
+def _sine_md(report: Report) -> list[str]:
+    """The estimation error under a sine alone, at consistent and at half-sample-shifted times."""
+    L: list[str] = []
+    a = L.append
     sn = report.estimation.get("sine") or {}
     for ch, m in sn.items():
         if ch == "run":
@@ -237,6 +285,13 @@ def render_markdown(report: Report, descriptions: dict[str, str] | None = None) 
             f"({_fmt(g['inflation'])}x), almost all of it the offset itself: |d'| dt / 2 has an "
             f"RMS of {_fmt(m['half_sample_rms'], 'rad/s^2')}.\n"
         )
+    return L
+
+
+def _steps_noise_md(report: Report) -> list[str]:
+    """The square-wave step response of each observer, and the noise run."""
+    L: list[str] = []
+    a = L.append
     s = report.estimation["steps"]
     a(f"Square-wave steps of the external disturbance ({s['edges']} edges):\n")
     a(
@@ -261,6 +316,13 @@ def render_markdown(report: Report, descriptions: dict[str, str] | None = None) 
         f"estimation error in that run GPI {_fmt(nz['noisy_run']['gpi']['rms_error'])} vs ESO "
         f"{_fmt(nz['noisy_run']['eso']['rms_error'])} rad/s^2.\n"
     )
+    return L
+
+
+def _position_md(report: Report) -> list[str]:
+    """The position-control table of Fig. 6-8 (PD+GPI vs PD; m, s)."""
+    L: list[str] = []
+    a = L.append
     a("## Position control: PD+GPI vs PD (Fig. 6-8)\n")
     a(
         f"Error |p - p_ref| (m). Peak and oscillation amplitude (half peak-to-peak, largest axis) "
@@ -279,6 +341,13 @@ def render_markdown(report: Report, descriptions: dict[str, str] | None = None) 
                 f"{_fmt(r.get('settling_time_s'), 's') if r.get('settling_time_s') is not None else 'never'} |"
             )
     a("")
+    return L
+
+
+def _variants_md(report: Report) -> list[str]:
+    """One row per paper-literal option on the Case 3 scenario."""
+    L: list[str] = []
+    a = L.append
     a("## Paper-literal options (the paper options of docs/paper-notes.md)\n")
     a(
         "Each row changes one thing in the Case 3 scenario (both sine disturbances, set-point "
@@ -292,6 +361,13 @@ def render_markdown(report: Report, descriptions: dict[str, str] | None = None) 
             f"{_fmt(v['yaw_peak_error_deg'], 'deg')} | {_fmt(v['max_tilt_deg'], 'deg')} |"
         )
     a("")
+    return L
+
+
+def _asym_md(report: Report) -> list[str]:
+    """The paper-literal options rerun on the asymmetric case, and their verdicts."""
+    L: list[str] = []
+    a = L.append
     if report.asym_variants:
         a("## Paper-literal options on an asymmetric case\n")
         a(
@@ -319,6 +395,13 @@ def render_markdown(report: Report, descriptions: dict[str, str] | None = None) 
         for v in report.asym_variants[1:]:
             a(f"- {v['verdict']}")
         a("")
+    return L
+
+
+def _runs_md(report: Report, descriptions: dict[str, str] | None) -> list[str]:
+    """The scenarios with their descriptions, and every run's status and wall time."""
+    L: list[str] = []
+    a = L.append
     a("## Scenarios and runs\n")
     for n, rec in report.scenarios.items():
         desc = (descriptions or {}).get(n, "")
@@ -331,8 +414,7 @@ def render_markdown(report: Report, descriptions: dict[str, str] | None = None) 
     for r in report.runs:
         a(f"| {r['label']} | {r['status']} | {r['t_end_s']:.3g} | {r['seconds']:.1f} |")
     a("")
-    L += _configuration_md(report.configuration)
-    return "\n".join(L)
+    return L
 
 
 # --------------------------------------------------------------------------------------------

@@ -209,87 +209,93 @@ def _truncate(result: Any, duration: float) -> Any:
 # The variants (the paper options of docs/paper-notes.md)
 
 
+def _ctrl(**kw: Any) -> Callable[[Any], Any]:
+    """A scenario transform replacing fields of the controller configuration."""
+    return lambda sc: sc.replace(controller=dataclasses.replace(sc.controller, **kw))
+
+
+def _obs(**kw: Any) -> Callable[[Any], Any]:
+    """A scenario transform replacing fields of the controller's observer configuration."""
+    return lambda sc: sc.replace(
+        controller=dataclasses.replace(
+            sc.controller, observer=dataclasses.replace(sc.controller.observer, **kw)
+        )
+    )
+
+
+def _af(**kw: Any) -> Callable[[Any], Any]:
+    """A scenario transform changing the airframe's model options (``Airframe.with_options``)."""
+
+    def f(sc: Any) -> Any:
+        from ..airframe import load_airframe
+
+        a = sc.airframe if sc.airframe is not None else load_airframe("default")
+        return sc.replace(airframe=a.with_options(**kw))
+
+    return f
+
+
+def _plant(**kw: Any) -> Callable[[Any], Any]:
+    """A scenario transform replacing fields of the plant options (``PlantOptions``)."""
+    return lambda sc: sc.replace(plant=dataclasses.replace(sc.plant, **kw))
+
+
 def _variants() -> list[tuple[str, str, Callable[[Any], Any], str]]:
     """(id, what changed, scenario transform, key metric) for each paper-literal option."""
-    from ..plant import PlantOptions
-
-    def ctrl(**kw: Any) -> Callable[[Any], Any]:
-        return lambda sc: sc.replace(controller=dataclasses.replace(sc.controller, **kw))
-
-    def obs(**kw: Any) -> Callable[[Any], Any]:
-        return lambda sc: sc.replace(
-            controller=dataclasses.replace(
-                sc.controller, observer=dataclasses.replace(sc.controller.observer, **kw)
-            )
-        )
-
-    def af(**kw: Any) -> Callable[[Any], Any]:
-        def f(sc: Any) -> Any:
-            from ..airframe import load_airframe
-
-            a = sc.airframe if sc.airframe is not None else load_airframe("default")
-            return sc.replace(airframe=a.with_options(**kw))
-
-        return f
-
-    def plant(**kw: Any) -> Callable[[Any], Any]:
-        return lambda sc: sc.replace(plant=dataclasses.replace(sc.plant, **kw))
-
-    _ = PlantOptions
     return [
         (
             "C1",
             "printed GPI gains 6w0, 15w0^2, 13w0^3, 15w0, 6w0, w0 (allow_unstable)",
-            obs(gains="paper", allow_unstable=True),
+            _obs(gains="paper", allow_unstable=True),
             "status",
         ),
-        ("C9", "b = 1/Jyy on every channel (b_mode='paper')", ctrl(b_mode="paper"), "yaw"),
+        ("C9", "b = 1/Jyy on every channel (b_mode='paper')", _ctrl(b_mode="paper"), "yaw"),
         (
             "Euler",
             "forward-Euler observer discretisation instead of ZOH",
-            obs(discretization="euler"),
+            _obs(discretization="euler"),
             "estimation",
         ),
         (
             "C13",
             "small-angle attitude mapping of the position loop",
-            ctrl(mapping="small_angle"),
+            _ctrl(mapping="small_angle"),
             "position",
         ),
         (
             "C6",
             "diagonal-only inertia (inertia_model='diagonal')",
-            af(inertia_model="diagonal"),
+            _af(inertia_model="diagonal"),
             "position",
         ),
         (
             "C5",
             "arm inertia rotated by Rz(theta_i) (arm_rotation='paper')",
-            af(arm_rotation="paper"),
+            _af(arm_rotation="paper"),
             "position",
         ),
         (
             "C11",
             "Eq. 12 allocation rows (allocation_rows='paper')",
-            ctrl(allocation_rows="paper"),
+            _ctrl(allocation_rows="paper"),
             "position",
         ),
         (
             "C12",
             "unbounded inverse Omega = M^-1 F (allocation='unbounded')",
-            ctrl(allocation="unbounded"),
+            _ctrl(allocation="unbounded"),
             "position",
         ),
         (
             "C8",
             "no J' omega term in the plant (PlantOptions(inertia_rate=False))",
-            plant(inertia_rate=False),
+            _plant(inertia_rate=False),
             "estimation",
         ),
         (
             "C14",
             "e' from the observer x2_hat (rate_source='observer')",
-            ctrl(rate_source="observer"),
+            _ctrl(rate_source="observer"),
             "position",
         ),
     ]

@@ -1,5 +1,7 @@
-"""Verdicts of ``morphquad reproduce``: the tables per figure and per option, a verdict per claim
-(:data:`CLAIMS`) and one sentence per option on the asymmetric case."""
+"""Verdicts of ``morphquad reproduce``: tables per figure and option, a verdict per claim.
+
+The claims are :data:`CLAIMS`; each option on the asymmetric case gets one sentence.
+"""
 
 from __future__ import annotations
 
@@ -56,8 +58,11 @@ SINE_RUN = "paper-case2 GPI"
 
 
 def estimation_results(results: dict[str, Any]) -> dict[str, Any]:
-    """Fig. 4/5 metrics (GPI vs ESO), the internal part during the morph, the square-wave steps,
-    the noise run and the errors under a sine (:data:`SINE_RUN`) at consistent times."""
+    """Fig. 4/5 metrics (GPI vs ESO) and the estimation metrics beside them.
+
+    Besides the figures: the internal part during the morph, the square-wave steps, the noise run
+    and the errors under a sine (:data:`SINE_RUN`) at consistent times.
+    """
     internal = results["paper-internal GPI"]
     external = results["paper-external GPI"]
     sine = results[SINE_RUN]
@@ -105,8 +110,10 @@ def position_results(results: dict[str, Any]) -> dict[str, Any]:
 
 
 def _c9_linear(res: Any, controller: Any) -> float | None:
-    """Growth rate of the linear sampled yaw loop of the C9 run at its first sample (X shape):
-    plant gain ``[J^-1]_zz`` from the logged inertia, model gain the logged yaw ``b``."""
+    """Growth rate of the linear sampled yaw loop of the C9 run at its first sample (X shape).
+
+    Plant gain ``[J^-1]_zz`` from the logged inertia, model gain the logged yaw ``b``.
+    """
     if len(res.t) == 0:
         return None
     b_plant = float(np.linalg.inv(np.asarray(res["inertia"][0]))[2, 2])
@@ -234,9 +241,32 @@ def _c1_design() -> dict[str, Any]:
     return out
 
 
-def claim_verdicts(est: dict, pos: dict, steps: dict, noise: dict) -> list[dict[str, Any]]:
-    claims = []
-    # (1) GPI faster and more accurate than ESO
+def claim_verdicts(
+    est: dict[str, Any], pos: dict[str, Any], steps: dict[str, Any], noise: dict[str, Any]
+) -> list[dict[str, Any]]:
+    """One verdict per claim of :data:`CLAIMS`, in that order.
+
+    Args:
+        est: the estimation metrics (:func:`estimation_results`): per figure and channel, the
+            GPI's and ESO's RMS error (rad/s^2) and lag (s), and ``internal_part``.
+        pos: the position metrics per case (:func:`position_results`), PD+GPI and PD (m, s).
+        steps: the square-wave step metrics per observer (``"gpi"``, ``"eso"``).
+        noise: the noise run's metrics (``noise_gain_ratio`` and the RMS noise, rad/s^2).
+
+    Returns:
+        Each claim as ``id``, ``claim``, ``verdict``, ``measured``, ``conditions`` and ``checks``.
+    """
+    return [
+        _claim_gpi_faster(est, steps, noise),
+        _claim_internal_delay(est),
+        _claim_no_oscillation(pos),
+    ]
+
+
+def _claim_gpi_faster(
+    est: dict[str, Any], steps: dict[str, Any], noise: dict[str, Any]
+) -> dict[str, Any]:
+    """Claim (1): the GPI estimates faster and more accurately than the ESO."""
     rows = []
     for fig in ("internal", "external"):
         for ch, m in est[fig].items():
@@ -266,7 +296,22 @@ def claim_verdicts(est: dict, pos: dict, steps: dict, noise: dict) -> list[dict[
         f"; step rise time GPI {_fmt(sg.get('rise_time_s'), 's')} vs ESO "
         f"{_fmt(se.get('rise_time_s'), 's')}"
     )
-    conditions = []
+    conditions = _gpi_conditions(sg, se, noise)
+    holds = acc and fast and rise_fast
+    verdict = ("holds with conditions" if conditions else "holds") if holds else "fails"
+    return {
+        "id": "gpi_faster_more_accurate",
+        "claim": CLAIMS["gpi_faster_more_accurate"],
+        "verdict": verdict,
+        "measured": measured,
+        "conditions": conditions,
+        "checks": {"more_accurate": acc, "smaller_lag": fast, "faster_step_rise": rise_fast},
+    }
+
+
+def _gpi_conditions(sg: dict[str, Any], se: dict[str, Any], noise: dict[str, Any]) -> list[str]:
+    """The conditions on claim (1): step overshoot, accuracy on the flat parts, noise gain."""
+    conditions: list[str] = []
     if sg.get("overshoot") is not None:
         conditions.append(
             f"on a disturbance step the GPI estimate overshoots by {100 * sg['overshoot']:.0f} % of "
@@ -284,18 +329,11 @@ def claim_verdicts(est: dict, pos: dict, steps: dict, noise: dict) -> list[dict[
             f"{noise['noise_gain_ratio']:.1f}x the ESO's (RMS {_fmt(noise['gpi_noise_rms'])} vs "
             f"{_fmt(noise['eso_noise_rms'])} rad/s^2)"
         )
-    holds = acc and fast and rise_fast
-    verdict = ("holds with conditions" if conditions else "holds") if holds else "fails"
-    claims.append(
-        {
-            "id": "gpi_faster_more_accurate",
-            "claim": CLAIMS["gpi_faster_more_accurate"],
-            "verdict": verdict,
-            "measured": measured,
-            "conditions": conditions,
-            "checks": {"more_accurate": acc, "smaller_lag": fast, "faster_step_rise": rise_fast},
-        }
-    )
+    return conditions
+
+
+def _claim_internal_delay(est: dict[str, Any]) -> dict[str, Any]:
+    """Claim (2): the GPI's internal estimation delay is at most 0.2 s."""
     # (2) internal estimation delay <= 0.2 s: on the total (Fig. 4 as plotted) and on the
     # internal part alone during the morph (the total is dominated by the external square waves)
     lags = {ch: m["gpi"]["lag_s"] for ch, m in est["internal"].items()}
@@ -320,88 +358,96 @@ def claim_verdicts(est: dict, pos: dict, steps: dict, noise: dict) -> list[dict[
                 for ch, m in part.items()
             )
         )
-    claims.append(
-        {
-            "id": "internal_delay_le_0.2s",
-            "claim": CLAIMS["internal_delay_le_0.2s"],
-            "verdict": "holds" if ok else "fails",
-            "measured": measured,
-            "conditions": [],
-            "checks": {
-                "max_gpi_lag_s": max((v for v in lags.values() if v is not None), default=None),
-                "max_gpi_internal_part_lag_s": max(
-                    (v for v in int_lags.values() if v is not None), default=None
-                ),
-            },
-        }
-    )
-    # (3) PD+GPI without oscillation after 3 s, PD oscillates, all cases
-    per_case, conds, margins = {}, [], []
+    return {
+        "id": "internal_delay_le_0.2s",
+        "claim": CLAIMS["internal_delay_le_0.2s"],
+        "verdict": "holds" if ok else "fails",
+        "measured": measured,
+        "conditions": [],
+        "checks": {
+            "max_gpi_lag_s": max((v for v in lags.values() if v is not None), default=None),
+            "max_gpi_internal_part_lag_s": max(
+                (v for v in int_lags.values() if v is not None), default=None
+            ),
+        },
+    }
+
+
+def _claim_no_oscillation(pos: dict[str, Any]) -> dict[str, Any]:
+    """Claim (3): PD+GPI does not oscillate 3 s after a set-point change, PD does (all cases)."""
+    per_case: dict[str, dict[str, Any]] = {}
+    conds: list[str] = []
+    margins: list[str] = []
     for case, m in pos.items():
-        g, p = m["pd_gpi"], m["pd"]
-        g_osc, p_osc = g.get("oscillation_after_3s"), p.get("oscillation_after_3s")
-        g_ok = g["status"] == "SUCCESS" and g_osc is not None and g_osc < OSC_LIMIT
-        ratio = p_osc / g_osc if p_osc is not None and g_osc else None
-        ratio_ok = p["status"] != "SUCCESS" or (
-            ratio is not None and ratio > OSC_RATIO and p_osc >= OSC_LIMIT
-        )
-        margin = ratio / OSC_RATIO - 1.0 if ratio is not None else None
-        per_case[case] = {
-            "pd_gpi_steady": g_ok,
-            "pd_oscillates": ratio_ok,
-            "ratio": ratio,
-            "ratio_margin": margin,
-            "thin_margin": margin is not None and 0.0 < margin < THIN_MARGIN,
-        }
-        if p["status"] == "SUCCESS" and margin is not None and margin < THIN_MARGIN:
-            verb = "passes" if margin > 0 else "fails"
-            margins.append(
-                f"{case}: PD's amplitude is {ratio:.1f}x PD+GPI's against the {OSC_RATIO:g}x "
-                f"criterion: {verb} by {100 * abs(margin):.0f} %, a thin margin (a PD+GPI amplitude "
-                f"{100 * abs(margin):.0f} % {'larger' if margin > 0 else 'smaller'} would "
-                f"{'fail' if margin > 0 else 'pass'} it)"
-            )
-        if ratio_ok and not g_ok and g_osc is not None:
-            conds.append(
-                f"{case}: PD+GPI still moves by {_fmt(g_osc, 'm')} (half peak-to-peak, peak error "
-                f"{_fmt(g.get('peak_after_3s'), 'm')}) 3 s after a set-point step of "
-                f"{_fmt(m.get('largest_step_m'), 'm')}, above the {OSC_LIMIT} m limit: the tail of "
-                "the outer PD position loop (gains 4 and 4 leave (1 + 2t) e^(-2t) = 1.7 % of a step "
-                f"at 3 s), not a disturbance oscillation; PD's is {_fmt(p_osc, 'm')}, "
-                f"{p_osc / g_osc:.1f}x larger"
-            )
+        per_case[case], margin_text, cond = _oscillation_case(case, m)
+        margins += [margin_text] if margin_text else []
+        conds += [cond] if cond else []
     conds += margins
     all_ratio = all(v["pd_oscillates"] for v in per_case.values())
     all_steady = all(v["pd_gpi_steady"] for v in per_case.values())
     verdict = (
         "holds" if all_ratio and all_steady else ("holds with conditions" if all_ratio else "fails")
     )
-    claims.append(
-        {
-            "id": "pd_gpi_no_oscillation_3s",
-            "claim": CLAIMS["pd_gpi_no_oscillation_3s"],
-            "verdict": verdict,
-            "measured": "; ".join(
-                f"{case}: oscillation amplitude after 3 s PD+GPI "
-                f"{_fmt(m['pd_gpi'].get('oscillation_after_3s'), 'm')} vs PD "
-                f"{_fmt(m['pd'].get('oscillation_after_3s'), 'm')}"
-                + (
-                    f" ({per_case[case]['ratio']:.1f}x)"
-                    if per_case[case]["ratio"] is not None
-                    else ""
-                )
-                for case, m in pos.items()
-            ),
-            "conditions": [
-                f"'without oscillation' read as a half peak-to-peak error below {OSC_LIMIT} m from "
-                "3 s after each set-point change; 'PD oscillates' as one above that and more than "
-                f"{OSC_RATIO:g}x PD+GPI's",
-                *conds,
-            ],
-            "checks": per_case,
-        }
+    return {
+        "id": "pd_gpi_no_oscillation_3s",
+        "claim": CLAIMS["pd_gpi_no_oscillation_3s"],
+        "verdict": verdict,
+        "measured": "; ".join(
+            f"{case}: oscillation amplitude after 3 s PD+GPI "
+            f"{_fmt(m['pd_gpi'].get('oscillation_after_3s'), 'm')} vs PD "
+            f"{_fmt(m['pd'].get('oscillation_after_3s'), 'm')}"
+            + (f" ({per_case[case]['ratio']:.1f}x)" if per_case[case]["ratio"] is not None else "")
+            for case, m in pos.items()
+        ),
+        "conditions": [
+            f"'without oscillation' read as a half peak-to-peak error below {OSC_LIMIT} m from "
+            "3 s after each set-point change; 'PD oscillates' as one above that and more than "
+            f"{OSC_RATIO:g}x PD+GPI's",
+            *conds,
+        ],
+        "checks": per_case,
+    }
+
+
+def _oscillation_case(
+    case: str, m: dict[str, Any]
+) -> tuple[dict[str, Any], str | None, str | None]:
+    """Claim (3) on one case: its checks, a thin-margin note (or None) and a condition (or None)."""
+    margin_text: str | None = None
+    cond: str | None = None
+    g, p = m["pd_gpi"], m["pd"]
+    g_osc, p_osc = g.get("oscillation_after_3s"), p.get("oscillation_after_3s")
+    g_ok = g["status"] == "SUCCESS" and g_osc is not None and g_osc < OSC_LIMIT
+    ratio = p_osc / g_osc if p_osc is not None and g_osc else None
+    ratio_ok = p["status"] != "SUCCESS" or (
+        ratio is not None and ratio > OSC_RATIO and p_osc >= OSC_LIMIT
     )
-    return claims
+    margin = ratio / OSC_RATIO - 1.0 if ratio is not None else None
+    entry = {
+        "pd_gpi_steady": g_ok,
+        "pd_oscillates": ratio_ok,
+        "ratio": ratio,
+        "ratio_margin": margin,
+        "thin_margin": margin is not None and 0.0 < margin < THIN_MARGIN,
+    }
+    if p["status"] == "SUCCESS" and margin is not None and margin < THIN_MARGIN:
+        verb = "passes" if margin > 0 else "fails"
+        margin_text = (
+            f"{case}: PD's amplitude is {ratio:.1f}x PD+GPI's against the {OSC_RATIO:g}x "
+            f"criterion: {verb} by {100 * abs(margin):.0f} %, a thin margin (a PD+GPI amplitude "
+            f"{100 * abs(margin):.0f} % {'larger' if margin > 0 else 'smaller'} would "
+            f"{'fail' if margin > 0 else 'pass'} it)"
+        )
+    if ratio_ok and not g_ok and g_osc is not None:
+        cond = (
+            f"{case}: PD+GPI still moves by {_fmt(g_osc, 'm')} (half peak-to-peak, peak error "
+            f"{_fmt(g.get('peak_after_3s'), 'm')}) 3 s after a set-point step of "
+            f"{_fmt(m.get('largest_step_m'), 'm')}, above the {OSC_LIMIT} m limit: the tail of "
+            "the outer PD position loop (gains 4 and 4 leave (1 + 2t) e^(-2t) = 1.7 % of a step "
+            f"at 3 s), not a disturbance oscillation; PD's is {_fmt(p_osc, 'm')}, "
+            f"{p_osc / g_osc:.1f}x larger"
+        )
+    return entry, margin_text, cond
 
 
 def _asym_compare(vid: str, row: dict[str, Any], base: dict[str, Any]) -> dict[str, Any]:
