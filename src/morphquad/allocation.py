@@ -354,6 +354,19 @@ class PrioritizedAllocator(AbstractAllocator):
         wrench: ArrayLike,
         matrix: ArrayLike | None = None,
     ) -> AllocationResult:
+        """Rotor speeds for ``wrench``: thrust kept first, then roll/pitch, yaw given up first.
+
+        Args:
+            airframe: the airframe (geometry, rotor coefficients and speed limits).
+            arm_angles: arm angles (rad), shape ``(..., 4)``.
+            wrench: desired ``[thrust (N), roll, pitch, yaw torque (N m)]`` in the body frame FRD,
+                shape ``(..., 4)``.
+            matrix: the effectiveness matrix at ``arm_angles``, shape ``(..., 4, 4)``, if already
+                computed; None computes it.
+
+        Returns:
+            Rotor speeds (rad/s) and saturation flags (:class:`AllocationResult`).
+        """
         return allocate(
             airframe,
             arm_angles,
@@ -375,6 +388,19 @@ class UnboundedAllocator(AbstractAllocator):
         wrench: ArrayLike,
         matrix: ArrayLike | None = None,
     ) -> AllocationResult:
+        """Rotor speeds ``M^-1 wrench`` for ``wrench``, clipped to the speed limits only afterwards.
+
+        Args:
+            airframe: the airframe (geometry, rotor coefficients and speed limits).
+            arm_angles: arm angles (rad), shape ``(..., 4)``.
+            wrench: desired ``[thrust (N), roll, pitch, yaw torque (N m)]`` in the body frame FRD,
+                shape ``(..., 4)``.
+            matrix: the effectiveness matrix at ``arm_angles``, shape ``(..., 4, 4)``, if already
+                computed; None computes it.
+
+        Returns:
+            Rotor speeds (rad/s) and saturation flags (:class:`AllocationResult`).
+        """
         return allocate(
             airframe,
             arm_angles,

@@ -95,21 +95,36 @@ class PDChannel(AbstractChannelController):
     angle: bool = eqx.field(static=True, default=False)
 
     def init(self, y0: Array) -> PDState:
+        """The state from the first measurement ``y0`` (rad or m), shape ``(...)``."""
         y0 = jnp.asarray(y0)
         return PDState(y0, jnp.zeros_like(y0))
 
     def control(
         self, state: PDState, y: Array, y_rate: Array, ref: ChannelRef, b: Array
     ) -> tuple[PDState, Array]:
+        """The PD law on the new measurement.
+
+        Args:
+            state: the channel state.
+            y: the measurement (rad, or m for a position channel), shape ``(...)``.
+            y_rate: its rate (rad/s or m/s).
+            ref: the desired value, rate and second derivative.
+            b: the input gain (1/(kg m^2) for an attitude channel), shape ``(...)``.
+
+        Returns:
+            ``(state, u)``: ``u`` the desired input (torque, N m, for an attitude channel).
+        """
         e = y - ref.x
         e = wrap_angle(e) if self.angle else e
         u = (-self.kp * e - self.kd * (y_rate - ref.v) + ref.a) / b
         return PDState(y, y_rate), u
 
     def applied(self, state: PDState, u: Array, b: Array) -> PDState:
+        """The state unchanged: a PD law keeps no input (``u``, ``b`` as :meth:`control`)."""
         return state
 
     def estimate(self, state: PDState) -> Estimate:
+        """The measurement as the estimate: ``x1 = y``, ``x2 = y_rate``, ``f = 0``."""
         return Estimate(x1=state.y, x2=state.y_rate, f=jnp.zeros_like(state.y))
 
 
@@ -141,6 +156,7 @@ class ADRCChannel(AbstractChannelController):
     angle: bool = eqx.field(static=True, default=False)
 
     def init(self, y0: Array) -> ADRCState:
+        """The observer started at the first measurement ``y0`` (rad or m), no input applied yet."""
         y0 = jnp.asarray(y0)
         z = jnp.zeros_like(y0)
         return ADRCState(self.observer.init(y0), z, jnp.ones_like(y0), z)
@@ -154,6 +170,19 @@ class ADRCChannel(AbstractChannelController):
     def control(
         self, state: ADRCState, y: Array, y_rate: Array, ref: ChannelRef, b: Array
     ) -> tuple[ADRCState, Array]:
+        """Observer update with the last applied input, then the ADRC law ``u = (u0 - f_hat) / b0``.
+
+        Args:
+            state: the channel state (observer state and the input applied over the last sample).
+            y: the measurement (rad, or m for a position channel), shape ``(...)``; an angle is
+                unwrapped against the observer's estimate before the update.
+            y_rate: the measured rate (rad/s or m/s), used when ``rate_source="measured"``.
+            ref: the desired value, rate and second derivative.
+            b: the input gain for this sample, shape ``(...)``.
+
+        Returns:
+            ``(state, u)``: ``u`` the desired input, before saturation.
+        """
         y_obs = self._unwrap(state, y)
         obs = self.observer.step(state.obs, y_obs, state.u, state.b)
         est = self.observer.estimate(obs)
@@ -164,9 +193,11 @@ class ADRCChannel(AbstractChannelController):
         return ADRCState(obs, state.u, state.b, y_rate), u
 
     def applied(self, state: ADRCState, u: Array, b: Array) -> ADRCState:
+        """Record the applied (saturated) input ``u`` and its gain ``b`` for the next update."""
         return ADRCState(state.obs, jnp.asarray(u), jnp.asarray(b), state.y_rate)
 
     def estimate(self, state: ADRCState) -> Estimate:
+        """The observer's estimate: ``x1``, ``x2`` and the lumped disturbance ``f_hat``."""
         return self.observer.estimate(state.obs)
 
 

@@ -178,6 +178,15 @@ class DaskExecutor:
     def __call__(
         self, task: Callable[[int], dict[str, Any]], todo: Sequence[int]
     ) -> Iterator[tuple[int, dict[str, Any]]]:
+        """Submit each chunk of ``todo`` to Dask and yield the results as they finish.
+
+        Args:
+            task: ``chunk index -> chunk result`` (picklable: it runs on the workers).
+            todo: the chunk indices to compute.
+
+        Yields:
+            ``(index, result)`` in the order the chunks finish.
+        """
         if not todo:
             return
         from distributed import as_completed
@@ -215,7 +224,9 @@ def dask_executor(
             result = run_study(scenario, 10_000, "out", executor=ex)
 
     Args:
-        client, workers, scheduler: where the chunks run (exactly one).
+        client: an existing ``distributed.Client`` (left open on exit).
+        workers: the number of processes of a local cluster, >= 1.
+        scheduler: the address of a running scheduler, ``PROTOCOL://HOST:PORT``.
         retries: how often a chunk whose worker died is resubmitted.
 
     Raises:

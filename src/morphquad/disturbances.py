@@ -41,8 +41,11 @@ _RULES: dict[str, tuple[Callable[[np.ndarray], Any], str]] = {
 
 
 def _validate(obj: eqx.Module, vec3: Sequence[str] = (), **rules: Sequence[str]) -> None:
-    """Check fields of ``obj``: ``rule=(names...)`` with the rules of ``_RULES``; ``vec3`` names must
-    have shape ``(..., 3)``. Tracers are skipped (nothing to check while tracing)."""
+    """Check fields of ``obj``: ``rule=(names...)`` with the rules of ``_RULES``.
+
+    ``vec3`` names must have shape ``(..., 3)``. Tracers are skipped (nothing to check while
+    tracing).
+    """
     cls = type(obj).__name__
     for name in vec3:
         if getattr(obj, name).shape[-1:] != (3,):
@@ -72,6 +75,14 @@ class Zero(AbstractSignal):
     """The zero signal."""
 
     def __call__(self, t: ArrayLike) -> Array:
+        """Zero at every ``t``.
+
+        Args:
+            t: time (s), any shape.
+
+        Returns:
+            The value (unit of the quantity), shape of ``t``.
+        """
         return jnp.zeros_like(_as_float(t))
 
 
@@ -84,6 +95,14 @@ class Constant(AbstractSignal):
         _validate(self, finite=("value",))
 
     def __call__(self, t: ArrayLike) -> Array:
+        """``value`` at every ``t``.
+
+        Args:
+            t: time (s), any shape.
+
+        Returns:
+            The value (unit of the quantity), shape of ``t``.
+        """
         return self.value + jnp.zeros_like(_as_float(t))
 
 
@@ -106,6 +125,14 @@ class Sine(AbstractSignal):
         _validate(self, finite=("amplitude", "frequency_rad_s", "phase", "offset"))
 
     def __call__(self, t: ArrayLike) -> Array:
+        """``amplitude sin(frequency_rad_s t + phase) + offset``.
+
+        Args:
+            t: time (s), any shape.
+
+        Returns:
+            The value (unit of the quantity), shape of ``t``.
+        """
         phase = self.frequency_rad_s * _as_float(t) + self.phase
         return self.amplitude * jnp.sin(phase) + self.offset
 
@@ -136,6 +163,14 @@ class Square(AbstractSignal):
         _validate(self, finite=("amplitude", "t0", "offset"), pos=("period",), fraction=("duty",))
 
     def __call__(self, t: ArrayLike) -> Array:
+        """``high`` for the first ``duty`` of each period from ``t0``, else ``low``.
+
+        Args:
+            t: time (s), any shape.
+
+        Returns:
+            The value (unit of the quantity), shape of ``t``.
+        """
         phase = jnp.mod(_as_float(t) - self.t0, self.period) / self.period
         return self.offset + jnp.where(phase < self.duty, self.amplitude, -self.amplitude)
 
@@ -150,6 +185,14 @@ class Step(AbstractSignal):
         _validate(self, finite=("amplitude", "t0"))
 
     def __call__(self, t: ArrayLike) -> Array:
+        """``amplitude`` from ``t0`` on, 0 before.
+
+        Args:
+            t: time (s), any shape.
+
+        Returns:
+            The value (unit of the quantity), shape of ``t``.
+        """
         return jnp.where(_as_float(t) >= self.t0, self.amplitude, 0.0)
 
 
@@ -163,6 +206,14 @@ class Ramp(AbstractSignal):
         _validate(self, finite=("slope", "t0"))
 
     def __call__(self, t: ArrayLike) -> Array:
+        """``slope (t - t0)`` from ``t0`` on, 0 before.
+
+        Args:
+            t: time (s), any shape.
+
+        Returns:
+            The value (unit of the quantity), shape of ``t``.
+        """
         return self.slope * jnp.maximum(_as_float(t) - self.t0, 0.0)
 
 
@@ -181,6 +232,14 @@ class Window(AbstractSignal):
             raise ConfigError("Window.t_end", np.asarray(b).tolist(), f"a time > t_start = {a}")
 
     def __call__(self, t: ArrayLike) -> Array:
+        """``signal(t)`` inside ``[t_start, t_end)``, 0 outside.
+
+        Args:
+            t: time (s), any shape.
+
+        Returns:
+            The value (unit of the quantity), shape of ``t``.
+        """
         t = _as_float(t)
         return jnp.where((t >= self.t_start) & (t < self.t_end), self.signal(t), 0.0)
 
@@ -197,6 +256,14 @@ class Sum(AbstractSignal):
             _check_signal(f"Sum.signals[{i}]", s)
 
     def __call__(self, t: ArrayLike) -> Array:
+        """The sum of the signals at ``t``.
+
+        Args:
+            t: time (s), any shape.
+
+        Returns:
+            The value (unit of the quantity), shape of ``t``.
+        """
         total = self.signals[0](t)
         for s in self.signals[1:]:
             total = total + s(t)

@@ -153,8 +153,7 @@ def euler_rate_matrix_inv(euler: ArrayLike) -> Array:
 
 
 def euler_rate_matrix_inv_from_quat(quat_wb: ArrayLike) -> Array:
-    """:func:`euler_rate_matrix_inv` at the ZYX Euler angles of a unit quaternion, without
-    trigonometric functions.
+    """:func:`euler_rate_matrix_inv` at the ZYX Euler angles of a unit quaternion, without trig.
 
     With ``R = R(quat_wb)``: ``sin(pitch) = -R[2, 0]``, ``cos(pitch) sin(roll) = R[2, 1]`` and
     ``cos(pitch) cos(roll) = R[2, 2]``. At pitch = +-pi/2 (roll undefined) roll is taken as 0.

@@ -88,6 +88,21 @@ class RK4(AbstractIntegrator):
         options: PlantOptions = DEFAULT_OPTIONS,
         k1: PlantState | None = None,
     ) -> PlantState:
+        """One classical Runge-Kutta step.
+
+        Args:
+            state: the plant state at the start of the step (NED world, FRD body, SI units).
+            inp: the input held over the step (rotor speed commands in rad/s, arm angles in rad,
+                external force and torque).
+            dt: the step (s).
+            airframe: the vehicle.
+            options: which terms of the dynamics are modelled.
+            k1: the state derivative at ``state``, if the caller already has it (saves one
+                evaluation).
+
+        Returns:
+            The state after ``dt``.
+        """
         return rk4_step(state, inp, dt, airframe, options, k1)
 
 
@@ -111,6 +126,21 @@ class SemiImplicitEuler(AbstractIntegrator):
         options: PlantOptions = DEFAULT_OPTIONS,
         k1: PlantState | None = None,
     ) -> PlantState:
+        """One semi-implicit Euler step: velocities first, positions from them.
+
+        Args:
+            state: the plant state at the start of the step (NED world, FRD body, SI units).
+            inp: the input held over the step (rotor speed commands in rad/s, arm angles in rad,
+                external force and torque).
+            dt: the step (s).
+            airframe: the vehicle.
+            options: which terms of the dynamics are modelled.
+            k1: the state derivative at ``state``, if the caller already has it (saves one
+                evaluation).
+
+        Returns:
+            The state after ``dt``.
+        """
         state = _rotors_without_lag(state, inp, airframe)
         if k1 is None:
             k1 = dynamics(state, inp, airframe, options)

@@ -161,9 +161,18 @@ class Hold(AbstractMorphSchedule):
         return cls(_deg(angles_deg))
 
     def __call__(self, t: ArrayLike) -> Array:
+        """The fixed ``angles`` at every ``t``.
+
+        Args:
+            t: time (s), scalar.
+
+        Returns:
+            Arm angles (rad), shape ``(4,)``.
+        """
         return self.angles + jnp.zeros_like(_as_float(t))
 
     def rate(self, t: ArrayLike) -> Array:
+        """Zero: the arms do not move (rad/s, shape ``(4,)``)."""
         return jnp.zeros_like(self.angles) + jnp.zeros_like(_as_float(t))
 
 
@@ -211,6 +220,14 @@ class LinearRamp(_Ramp):
     t1: Array = eqx.field(converter=_as_float)
 
     def __call__(self, t: ArrayLike) -> Array:
+        """``start`` until ``t0``, then linear to ``end`` at ``t1``, held after.
+
+        Args:
+            t: time (s), scalar.
+
+        Returns:
+            Arm angles (rad), shape ``(4,)``.
+        """
         return self.start + (self.end - self.start) * self._phase(t)
 
     def rate(self, t: ArrayLike) -> Array:
@@ -240,6 +257,14 @@ class QuinticRamp(_Ramp):
     t1: Array = eqx.field(converter=_as_float)
 
     def __call__(self, t: ArrayLike) -> Array:
+        """``start`` until ``t0``, then a minimum-jerk quintic to ``end`` at ``t1``, held after.
+
+        Args:
+            t: time (s), scalar.
+
+        Returns:
+            Arm angles (rad), shape ``(4,)``.
+        """
         s = self._phase(t)
         p = s**3 * (10.0 + s * (-15.0 + 6.0 * s))
         return self.start + (self.end - self.start) * p
@@ -281,6 +306,14 @@ class ServoStep(AbstractMorphSchedule):
         return jnp.abs(self.end - self.start) / self.rate_limit
 
     def __call__(self, t: ArrayLike) -> Array:
+        """Each arm from ``start`` towards ``end`` at ``rate_limit`` from ``t0``, held on arrival.
+
+        Args:
+            t: time (s), scalar.
+
+        Returns:
+            Arm angles (rad), shape ``(4,)``.
+        """
         delta = self.end - self.start
         travelled = self.rate_limit * jnp.maximum(_as_float(t) - self.t0, 0.0)
         return self.start + jnp.sign(delta) * jnp.minimum(travelled, jnp.abs(delta))

@@ -446,7 +446,9 @@ def fal(e: jax.Array, alpha: float, delta: float) -> jax.Array:
 
 
 class NonlinearESO(AbstractObserver):
-    """Han's nonlinear third-order ESO (comparison option), forward Euler with the newest ``y``::
+    """Han's nonlinear third-order ESO (comparison option), forward Euler with the newest ``y``.
+
+    The update::
 
         e = y - x1_hat
         x1' = x2 + beta1 e;  x2' = z + b u + beta2 fal(e, 0.5, delta);  z' = beta3 fal(e, 0.25, delta)

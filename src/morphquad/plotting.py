@@ -164,7 +164,8 @@ def plot_shapes(
     Args:
         airframe: the :class:`~morphquad.airframe.Airframe`.
         shapes: label -> four arm angles (deg).
-        out_dir, stem: output folder and file stem.
+        out_dir: output folder.
+        stem: file name without suffix (``.png`` and ``.svg`` are written).
     """
     import jax.numpy as jnp
 
@@ -244,8 +245,15 @@ def plot_estimation(
     """Fig. 4/5 layout: per channel, true (black), GPI estimate (red), ESO estimate (blue dashed).
 
     Args:
-        t: times (s), ``(T,)``; ``true``, ``gpi``, ``eso``: ``(T, 3)`` in rad/s^2.
+        t: times (s), ``(T,)``.
+        true: the true lumped disturbance (rad/s^2), ``(T, 3)`` (roll, pitch, yaw).
+        gpi: the GPI observer's estimate (rad/s^2), ``(T, 3)``.
+        eso: the ESO's estimate (rad/s^2), ``(T, 3)``.
         channels: which of roll, pitch, yaw (0, 1, 2) to show, one row each.
+        out_dir: output folder.
+        stem: file name without suffix (``.png`` and ``.svg`` are written).
+        title: the figure title.
+        true_label: the legend label of ``true``.
         zoom: optional time window (s) shown in a second column.
     """
     plt = _plt()
@@ -291,9 +299,14 @@ def plot_position(
     """Fig. 6-8 layout: x, y, z vs time; desired black dashed, PD+GPI red, PD blue dashed.
 
     Args:
-        t_gpi, pos_gpi: times (s) and NED positions (m), ``(T, 3)``, of the PD+GPI run.
-        t_pd, pos_pd: the same for the PD run (may be shorter if it diverged).
+        t_gpi: times (s) of the PD+GPI run, ``(T,)``.
+        pos_gpi: its NED positions (m), ``(T, 3)``.
+        t_pd: times (s) of the PD run, ``(T_pd,)`` (shorter if it diverged).
+        pos_pd: its NED positions (m), ``(T_pd, 3)``.
         pos_ref: desired position (m), ``(T, 3)`` on ``t_gpi``.
+        out_dir: output folder.
+        stem: file name without suffix (``.png`` and ``.svg`` are written).
+        title: the figure title.
         pd_status: shown on the figure when the PD run did not complete.
     """
     plt = _plt()

@@ -64,6 +64,15 @@ class Setpoints(AbstractReference):
         self.times, self.positions, self.yaw = jnp.asarray(t), jnp.asarray(p), jnp.asarray(y)
 
     def __call__(self, t: ArrayLike) -> Reference:
+        """The last set point whose time has come (held; zero velocity and acceleration).
+
+        Args:
+            t: time (s), scalar.
+
+        Returns:
+            The desired position (m), velocity (m/s) and acceleration (m/s^2), each ``(3,)``
+            in the NED world frame, and yaw (rad).
+        """
         k = jnp.clip(jnp.searchsorted(self.times, jnp.asarray(t), side="right") - 1, 0, None)
         z = jnp.zeros(3)
         return Reference(self.positions[k], z, z, self.yaw[k])
@@ -91,6 +100,15 @@ class Waypoints(AbstractReference):
         self.times, self.positions, self.yaw = sp.times, sp.positions, sp.yaw
 
     def __call__(self, t: ArrayLike) -> Reference:
+        """Linear interpolation between the waypoints around ``t``.
+
+        Args:
+            t: time (s), scalar.
+
+        Returns:
+            The desired position (m), velocity (m/s) and acceleration (m/s^2), each ``(3,)``
+            in the NED world frame, and yaw (rad).
+        """
         t = jnp.asarray(t, self.times.dtype)
         n = self.times.shape[0]
         k = jnp.clip(jnp.searchsorted(self.times, t, side="right") - 1, 0, n - 1)
@@ -124,6 +142,15 @@ class Circle(AbstractReference):
         self.yaw0 = jnp.asarray(float(yaw))
 
     def __call__(self, t: ArrayLike) -> Reference:
+        """The point of the circle at ``t``.
+
+        Args:
+            t: time (s), scalar.
+
+        Returns:
+            The desired position (m), velocity (m/s) and acceleration (m/s^2), each ``(3,)``
+            in the NED world frame, and yaw (rad).
+        """
         w = 2 * jnp.pi / self.period
         a = w * jnp.asarray(t)
         c, s = jnp.cos(a), jnp.sin(a)

@@ -96,8 +96,18 @@ class SimResult:
     def from_logs(
         cls, scenario: Any, logs: dict[str, Any], status: int, step_end: int, model: Any = None
     ) -> SimResult:
-        """Build from :func:`morphquad.sim.run_model` output (``SimLog.to_dict()``), truncated
-        where the run ended."""
+        """Build from :func:`morphquad.sim.run_model` output, truncated where the run ended.
+
+        Args:
+            scenario: the scenario that was run (its ``dt`` in s, name and configuration).
+            logs: ``SimLog.to_dict()``: each logged signal, shape ``(n_steps, ...)``.
+            status: the run's exit code (:class:`ExitStatus`).
+            step_end: the number of samples before the run ended.
+            model: the compiled model that ran (not used here).
+
+        Returns:
+            The result; its ``status_detail`` says in words how the run ended.
+        """
         n = int(step_end)
         data = {k: np.asarray(v)[:n] for k, v in logs.items()}
         t = np.arange(n) * scenario.dt

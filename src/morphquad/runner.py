@@ -81,9 +81,12 @@ def _airframe_file(name_or_path: str | Path) -> str | None:
 
 
 def output_name(name_or_path: str | Path, scenario: Any) -> str:
-    """The base name of a run's result files: the scenario file's name (``my_hover.toml`` ->
-    ``my_hover``), else the built-in scenario's name. A copied and edited file keeps the
-    ``name`` of its original, so the file name is what keeps two runs apart."""
+    """The base name of a run's result files.
+
+    The scenario file's name (``my_hover.toml`` -> ``my_hover``), else the built-in scenario's
+    name. A copied and edited file keeps the ``name`` of its original, so the file name is what
+    keeps two runs apart.
+    """
     path = _scenario_file(name_or_path)
     return path.stem if path is not None else str(scenario.name)
 

@@ -175,8 +175,10 @@ STRICT_ENV = "MORPHQUAD_SCALARIZE_STRICT"
 
 @contextlib.contextmanager
 def strict(enabled: bool = True) -> Iterator[None]:
-    """Within the block, :func:`scalarize` (traced there) raises :class:`ScalarizeFallbackError`
-    when an operation on small arrays has no scalar rule and is not in ``_FALLBACK_OK``.
+    """Within the block, :func:`scalarize` raises on an operation without a scalar rule.
+
+    It raises :class:`ScalarizeFallbackError` when an operation on small arrays has no scalar
+    rule and is not in ``_FALLBACK_OK``.
 
     Strict mode is checked while tracing; a function already compiled is not traced again.
     """
@@ -207,8 +209,11 @@ def _where(eqn: Any) -> str:
 
 
 def _source_context(eqn: Any) -> Any:
-    """Re-emit an equation under its original name scope (``jax.named_scope`` names survive in
-    profiles of scalarised code). Uses JAX internals; without them, no names."""
+    """Re-emit an equation under its original name scope.
+
+    ``jax.named_scope`` names then survive in profiles of scalarised code. Uses JAX internals;
+    without them, no names.
+    """
     try:
         from jax._src import source_info_util as siu
 
@@ -342,8 +347,10 @@ class _Evaluator:
         return list(out) if eqn.primitive.multiple_results else [out]
 
     def unroll_scan(self, eqn: Any, invals: list[Any]) -> list[Any]:
-        """A short scan on small arrays (``jnp.searchsorted`` is one), unrolled: the same
-        operations in the same order, each step's body scalarised."""
+        """A short scan on small arrays (``jnp.searchsorted`` is one), unrolled.
+
+        The same operations in the same order, each step's body scalarised.
+        """
         p = eqn.params
         body, nc, nk, n = p["jaxpr"], p["num_consts"], p["num_carry"], p["length"]
         sc = [self.to_sc(v) for v in invals]
@@ -454,8 +461,10 @@ def _expand(idx: list[int], n: int, vjp_fn: Any, cts: Any) -> list[Any]:
 
 
 class _Operands:
-    """The operands (or results) of a custom-derivative call as a flat list: each small one
-    as its scalars (C order), each large one as one array."""
+    """The operands (or results) of a custom-derivative call as a flat list.
+
+    Each small one as its scalars (C order), each large one as one array.
+    """
 
     def __init__(self, avals: list[Any], ev: _Evaluator) -> None:
         self.avals = avals
@@ -761,9 +770,12 @@ _EXPENSIVE = {
 def _eval_materialized(
     jaxpr: Any, consts: Sequence[Any], args: Sequence[Any], cost_min: int
 ) -> list:
-    """Evaluate a (scalar) jaxpr, keeping every value used twice or more that costs at least
-    ``cost_min`` operations to compute in memory (an XLA optimisation barrier): otherwise XLA
-    fuses its whole expression into each consumer and recomputes it there."""
+    """Evaluate a (scalar) jaxpr, keeping costly values used twice or more in memory.
+
+    A value that costs at least ``cost_min`` operations to compute goes through an XLA
+    optimisation barrier: otherwise XLA fuses its whole expression into each consumer and
+    recomputes it there.
+    """
     uses: dict[Any, int] = {}
     for eqn in jaxpr.eqns:
         for v in eqn.invars:

@@ -111,8 +111,12 @@ class Airframe(eqx.Module):
         )
 
     def with_options(self, **options: Any) -> Airframe:
-        """Return a copy with other model options or parameters (``dataclasses.replace``),
-        validated like the constructor."""
+        """Return a copy with other model options or parameters, validated like the constructor.
+
+        Args:
+            **options: fields of :class:`Airframe` and their new values (as
+                ``dataclasses.replace``), in the constructor's units and frames.
+        """
         valid = {f.name for f in dataclasses.fields(self)}
         for key in options:
             if key not in valid:
@@ -141,7 +145,8 @@ def require_airframe(airframe: object, fn: str) -> None:
     """A ``TypeError`` that says what to pass when ``airframe`` is not an :class:`Airframe`.
 
     Args:
-        airframe: what the caller received. fn: the function's name, for the message.
+        airframe: what the caller received.
+        fn: the calling function's name, for the message.
     """
     if not isinstance(airframe, Airframe):
         hint = (

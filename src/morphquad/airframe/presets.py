@@ -401,8 +401,9 @@ def _grid_geometry(af: Airframe, mesh: Array) -> tuple[Array, Array]:
 
 
 def check_reachable_shapes(af: Airframe, source: str | None = None) -> None:
-    """Check every reachable shape (7^4 grid over the arm range): allocation matrix non-singular
-    (in yaw too) and total inertia positive definite.
+    """Check every reachable shape: allocation non-singular (in yaw too), inertia positive definite.
+
+    The shapes checked are a 7^4 grid over the arm range.
 
     With alternating spins (``s1 = s3 = -s2 = -s4``) the allocation matrix is singular iff the two
     same-spin diagonals are parallel: ``det M = -2 c_t^3 c_m (r1 - r3) x (r2 - r4)`` (docs/paper-notes.md

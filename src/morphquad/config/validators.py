@@ -1,5 +1,4 @@
-"""One validator per quantity, shared by the Python constructors, the TOML readers and every
-Monte-Carlo draw.
+"""One validator per quantity, shared by the constructors, the TOML readers and Monte-Carlo draws.
 
 A :class:`Rule` is a short numpy test with the words of its error: ``rule.check(value, field)``
 returns the value or raises :class:`~morphquad.errors.ConfigError` naming the field, the value,

@@ -109,6 +109,10 @@ def simulate_batch(
 ) -> BatchResult:
     # The boundary checks of the public entry point, before any compilation: a scenario object,
     # and full logs that fit in memory (see morphquad.sim.check_log_memory).
+    """Check the scenario and the log memory, then run the batch (:func:`.batch.simulate_batch`).
+
+    This docstring is replaced by that function's (``functools.wraps``).
+    """
     if not isinstance(scenario, Scenario):
         raise TypeError(
             f"simulate_batch: scenario must be a morphquad.Scenario, got "

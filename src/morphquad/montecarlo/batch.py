@@ -68,10 +68,21 @@ class SummaryAccumulator(AbstractAccumulator):
     """Running sums of the summary metrics (see :mod:`morphquad.montecarlo`)."""
 
     def init(self, model: SimModel) -> dict[str, jax.Array]:
+        """Zero running sums of the summary metrics (see :meth:`update`)."""
         z = jnp.zeros((), float)
         return {"n": z, "pos2": z, "pos2_max": z, "att2": z, "est2": z, "sat": z}
 
     def update(self, state: dict[str, jax.Array], log: SimLog, alive: jax.Array) -> Any:
+        """Add one sample of every run still alive.
+
+        Args:
+            state: the running sums of :meth:`init`.
+            log: the sample's log (positions m, angles rad, disturbances rad/s^2).
+            alive: whether the run had not ended before this sample, bool.
+
+        Returns:
+            The updated sums.
+        """
         w = alive.astype(float)
         pos2 = jnp.sum((log.pos_w - log.pos_ref) ** 2)
         att2 = jnp.sum(wrap_angle(log.euler - log.attitude_sp) ** 2)
@@ -476,6 +487,7 @@ class BatchResult:
 
     @property
     def n_runs(self) -> int:
+        """The number of runs."""
         return int(self.status.size)
 
     @property

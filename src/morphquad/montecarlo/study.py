@@ -215,8 +215,10 @@ def _manifest_diff(old: Mapping[str, Any], new: Mapping[str, Any]) -> list[str]:
 
 
 def _clear_study(out: Path) -> None:
-    """Remove a study's manifest, chunks and report (the manifest first: never a manifest
-    beside chunks of another study)."""
+    """Remove a study's manifest, chunks and report.
+
+    The manifest goes first: never a manifest beside chunks of another study.
+    """
     (out / "manifest.json").unlink(missing_ok=True)
     shutil.rmtree(out / "chunks", ignore_errors=True)
     for name in _REPORT_FILES:
@@ -288,7 +290,12 @@ def run_study(
     figures ``hist_metrics.png`` and ``worst_runs.png`` are written.
 
     Args:
-        scenario, n_runs, seed, vary, chunk_size: as :func:`simulate_batch` (summary only).
+        scenario: the scenario every run starts from.
+        n_runs: the number of runs, >= 1.
+        seed: the study seed; run ``i`` uses ``run_seed(seed, i)``.
+        vary: parameter distributions, ``{path: dist}`` or ``["path=dist", ...]`` (as
+            :func:`simulate_batch`); None varies nothing.
+        chunk_size: runs per chunk (None: ``min(n_runs, 1024)``, the summary-only default).
         out: output folder.
         progress: show a progress bar (tqdm if installed, else lines on stderr).
         max_chunks: compute at most this many new chunks, then return what is done (a partial

@@ -90,6 +90,7 @@ class VarySpec:
 
     @property
     def root(self) -> str:
+        """The first name of the path (``airframe`` in ``airframe.body_mass``), without an index."""
         return self.path.split(".", 1)[0].split("[", 1)[0]
 
 
@@ -140,8 +141,11 @@ VaryLike = Mapping[str, str] | Sequence[str | VarySpec] | None
 
 
 def parse_vary(vary: VaryLike) -> tuple[VarySpec, ...]:
-    """Parse a vary specification once (syntax and distributions; paths are resolved against a
-    scenario by :func:`vary_registry`). Parsed specs pass through unchanged."""
+    """Parse a vary specification once: its syntax and distributions.
+
+    Paths are resolved against a scenario by :func:`vary_registry`. Parsed specs pass through
+    unchanged.
+    """
     if vary is None:
         return ()
     specs: list[VarySpec] = []
@@ -236,8 +240,10 @@ def _module_leaves(obj: Any, steps: tuple[str | int, ...]) -> Iterator[tuple[str
 
 
 def vary_registry(scenario: Scenario) -> dict[str, _Param]:
-    """Every path a study of ``scenario`` can vary (a trailing ``[i]`` on a vector leaf varies
-    one element)."""
+    """Every path a study of ``scenario`` can vary.
+
+    A trailing ``[i]`` on a vector leaf varies one element.
+    """
     out: dict[str, _Param] = {}
     for root in ("airframe", "controller_airframe"):
         for name in val.AIRFRAME_FIELDS:
@@ -389,9 +395,11 @@ def _plan(scenario: Scenario, vary: VaryLike) -> _Plan:
 
 
 def resolve_vary(scenario: Scenario, vary: VaryLike) -> tuple[VarySpec, ...]:
-    """Parse ``vary`` and check every path (and element index) against ``scenario``'s registry,
-    without drawing: an unknown path raises :class:`ConfigError` with the closest valid path.
-    (A draw's values are checked per run; an invalid run does not stop a study.)"""
+    """Parse ``vary`` and check every path (and element index) against ``scenario``'s registry.
+
+    Nothing is drawn: an unknown path raises :class:`ConfigError` with the closest valid path.
+    (A draw's values are checked per run; an invalid run does not stop a study.)
+    """
     return _plan(scenario, vary).specs
 
 
@@ -555,8 +563,10 @@ def _owner_replace(owner: Any, name: str | int, value: Any) -> Any:
 
 
 def _rebuild(root_obj: Any, steps: Sequence[str | int], value: Any) -> Any:
-    """``root_obj`` with the leaf at ``steps`` replaced, every module on the way rebuilt (so its
-    ``__check_init__`` runs)."""
+    """``root_obj`` with the leaf at ``steps`` replaced, every module on the way rebuilt.
+
+    Rebuilding runs each module's ``__check_init__``.
+    """
     if not steps:
         return value
     head, rest = steps[0], steps[1:]

@@ -1,5 +1,8 @@
-"""Metrics of single runs of ``morphquad reproduce`` (estimation, disturbance steps, position,
-attitude, the asymmetric case) and the number formatting shared by the verdicts and the report."""
+"""Metrics of single runs of ``morphquad reproduce``, and its number formatting.
+
+The metrics: estimation, disturbance steps, position, attitude, the asymmetric case. The number
+formatting is shared by the verdicts and the report.
+"""
 
 from __future__ import annotations
 
@@ -428,9 +431,12 @@ _ASYM_METRICS: tuple[tuple[str, str, str], ...] = (
 
 
 def _asym_metrics(res: Any) -> dict[str, Any]:
-    """Metrics of one asymmetric-case run: CoG offset and |Jxy| (logged ``cog``, ``inertia``),
-    position RMSE and peak error after 3 s, roll/pitch peak error against the attitude set point,
-    time with any rotor at a limit (logged ``saturated``), status."""
+    """Metrics of one asymmetric-case run.
+
+    CoG offset (m) and |Jxy| (kg m^2) from the logged ``cog`` and ``inertia``, position RMSE and
+    peak error after 3 s (m), roll/pitch peak error against the attitude set point (deg), time
+    with any rotor at a limit (s, logged ``saturated``), status.
+    """
     p = position_metrics(res)
     t = res.t
     if len(t) < 2:

@@ -327,8 +327,11 @@ def _timing(data: Mapping[str, Any], source: str | None) -> dict[str, Any]:
 
 
 def _components(data: Mapping[str, Any], source: str | None, base: Path | None) -> dict[str, Any]:
-    """The scenario's airframes, drag, initial state, reference, morph, disturbances, wind,
-    noise, controller, plant and limits, each validated by its section's reader."""
+    """The scenario's components, each validated by its section's reader.
+
+    Airframes, drag, initial state, reference, morph, disturbances, wind, noise, controller,
+    plant and limits.
+    """
     kw: dict[str, Any] = {}
     kw["airframe"] = _airframe(data.get("airframe", "default"), "airframe", source, base)
     if "controller_airframe" in data:

@@ -94,9 +94,11 @@ class SimLog(eqx.Module):
         return int(self.mon_f.shape[-2])
 
     def to_dict(self) -> dict[str, Any]:
-        """Named arrays (the variable names of saved results, in sorted order as before the
-        log was typed): each field, the monitors as ``mon{i}_f``, ``mon{i}_x1``; leading axes
-        are kept."""
+        """Named arrays: the variable names of saved results, in sorted order.
+
+        The order is the one from before the log was typed: each field, the monitors as
+        ``mon{i}_f``, ``mon{i}_x1``; leading axes are kept.
+        """
         out: dict[str, Any] = {
             name: getattr(self, name) for name in _FIELDS if name not in ("mon_f", "mon_x1")
         }
@@ -133,8 +135,11 @@ def record(
     env: Environment,
     cs: ControlState,
 ) -> SimLog:
-    """The log of one sample from its stages' outputs: ``state`` at the start of the sample,
-    the command, the truth, the environment and the control state after the sample."""
+    """The log of one sample from its stages' outputs.
+
+    ``state`` at the start of the sample, the command, the truth, the environment and the
+    control state after the sample.
+    """
     est = model.controller.attitude_estimates(cs.ctrl)
     mons = [jax.vmap(obs.estimate)(ms) for obs, ms in zip(model.monitors, cs.monitors, strict=True)]
     out, alloc = cmd.out, cmd.out.allocation

@@ -133,9 +133,11 @@ class Truth(eqx.Module):
 
 
 def measure(model: SimModel, state: PlantState, key: Array | None) -> Measurement:
-    """Measure the plant: position (m, NED), velocity (m/s, NED), ZYX Euler angles (rad), their
-    rates (rad/s) and the arm angles (rad); Gaussian noise of ``model.noise`` unless ``key`` is
-    None (a model without noise draws nothing)."""
+    """Measure the plant, with Gaussian noise of ``model.noise`` unless ``key`` is None.
+
+    Position (m, NED), velocity (m/s, NED), ZYX Euler angles (rad), their rates (rad/s) and the
+    arm angles (rad). A model without noise draws nothing.
+    """
     euler = euler_from_quat(state.quat_wb)
     rate = euler_rate_matrix(euler) @ state.omega_b
     if key is None:
@@ -153,18 +155,22 @@ def measure(model: SimModel, state: PlantState, key: Array | None) -> Measuremen
 
 
 def actuate_servos(model: SimModel, state: PlantState, t: Array) -> Array:
-    """Arm rates (rad/s), (4,), held over ``[t, t + dt)``: the servos follow the morph schedule's
-    command for ``t + dt`` (s) within their rate limit and lag
-    (:func:`morphquad.actuators.servo_rate`)."""
+    """Arm rates (rad/s), (4,), held over ``[t, t + dt)``.
+
+    The servos follow the morph schedule's command for ``t + dt`` (s) within their rate limit
+    and lag (:func:`morphquad.actuators.servo_rate`).
+    """
     return servo_rate(model.airframe, state.arm_angle, model.morph(t + model.dt), model.dt)
 
 
 def control(
     model: SimModel, cs: ControlState, meas: Measurement, t: Array
 ) -> tuple[ControlState, Command]:
-    """Reference at ``t`` (s), one cascade step, the rotor limits and one step of each monitor
-    observer (fed the torques applied over the last sample). Returns the new state (its
-    ``mon_u``, ``mon_b`` the torques and gains applied now) and the command."""
+    """Reference at ``t`` (s), one cascade step, the rotor limits and each monitor's step.
+
+    Each monitor observer is fed the torques applied over the last sample. Returns the new state
+    (its ``mon_u``, ``mon_b`` the torques and gains applied now) and the command.
+    """
     ref = model.reference(t)
     with jax.named_scope("controller"):
         ctrl_state, out = model.controller.step(cs.ctrl, meas, ref)
@@ -178,9 +184,11 @@ def control(
 
 
 def environment(model: SimModel, state: PlantState, t: Array, wind_w: Array | None) -> Environment:
-    """Channel disturbances and external force/torque at mid-sample ``t + dt/2`` (s), moved to
-    the world (force) and body (torque) frames; plus the linear wind drag from the velocity of
-    the body relative to the wind ``wind_w`` (m/s, NED, (3,); None: no wind)."""
+    """Channel disturbances, external force/torque and wind drag at mid-sample ``t + dt/2`` (s).
+
+    Force in the world frame, torque in the body frame; the linear wind drag from the velocity
+    of the body relative to the wind ``wind_w`` (m/s, NED, (3,); None: no wind).
+    """
     t_mid = t + 0.5 * model.dt
     d_ch = model.disturbance(t_mid)
     f_ext, tau_ext = model.force_torque(t_mid)
@@ -206,8 +214,11 @@ def _euler_accel(state: PlantState, deriv: PlantState) -> Array:
 
 
 def truth(model: SimModel, state: PlantState, inp: PlantInput, b: Array) -> Truth:
-    """The plant's derivative at the start of the sample and the true lumped disturbance of each
-    attitude channel for the controller's input gains ``b`` (1/(kg m^2), (3,))."""
+    """The plant's derivative at the start of the sample and the true lumped disturbances.
+
+    The true lumped disturbance of each attitude channel is taken for the controller's input
+    gains ``b`` (1/(kg m^2), (3,)).
+    """
     af = model.airframe
     no_lag = ~(af.rotor_time_constant > 0)
     speed = jnp.where(no_lag, inp.rotor_command, state.rotor_speed)
@@ -222,8 +233,10 @@ def truth(model: SimModel, state: PlantState, inp: PlantInput, b: Array) -> Trut
 
 
 def integrate(model: SimModel, state: PlantState, inp: PlantInput, deriv: PlantState) -> PlantState:
-    """The state after one sample: ``model.substeps`` steps of ``model.integrator``, ``inp``
-    held; the first step reuses ``deriv`` (the derivative at the start, :func:`truth`)."""
+    """The state after one sample: ``model.substeps`` steps of ``model.integrator``, ``inp`` held.
+
+    The first step reuses ``deriv`` (the derivative at the start, :func:`truth`).
+    """
     h = model.dt / model.substeps
     new = state
     with jax.named_scope("plant_integrate"):
@@ -234,11 +247,14 @@ def integrate(model: SimModel, state: PlantState, inp: PlantInput, deriv: PlantS
 
 
 def status(model: SimModel, state: PlantState, singular: Array) -> Array:
-    """:class:`~morphquad.errors.ExitStatus` code after a sample: NAN if any value of ``state``
-    is not finite, DIVERGED past a :class:`~morphquad.config.scenario.DivergenceLimits`
+    """:class:`~morphquad.errors.ExitStatus` code after a sample.
+
+    NAN if any value of ``state`` is not finite, DIVERGED past a
+    :class:`~morphquad.config.scenario.DivergenceLimits`
     (position m, speed m/s, body rate rad/s, tilt of the body z axis from the world z axis
     deg), SINGULAR_ALLOCATION if the sample's allocation matrix was singular (``singular``,
-    bool, from :class:`~morphquad.allocation.AllocationResult`), else SUCCESS."""
+    bool, from :class:`~morphquad.allocation.AllocationResult`), else SUCCESS.
+    """
     limits = model.limits
     leaves = jax.tree_util.tree_leaves(state)
     finite = jnp.all(jnp.stack([jnp.all(jnp.isfinite(x)) for x in leaves]))
@@ -254,8 +270,10 @@ def status(model: SimModel, state: PlantState, singular: Array) -> Array:
 
 
 class Stages(NamedTuple):
-    """The pipeline of one sample, in order; each field a stage with the signature of the
-    default of the same name in this module."""
+    """The pipeline of one sample, in order.
+
+    Each field is a stage with the signature of the default of the same name in this module.
+    """
 
     measure: Callable[[SimModel, PlantState, Array | None], Measurement] = measure
     actuate_servos: Callable[[SimModel, PlantState, Array], Array] = actuate_servos
