@@ -557,8 +557,8 @@ def has_parameters(entry: Entry) -> bool:
 
 
 HEAVY_INTERFACES = frozenset({"integrator", "allocator", "allocator-matrix"})
-"""Their contracts take 10-45 s an entry on 2 cores (RK4's four inlined dynamics, the
-prioritized allocator's staged solve; measured: RK4 36 s, prioritized 24 s, unbounded 10 s)."""
+"""Their contracts take 10-50 s an entry on 2 cores (RK4's four inlined dynamics, the
+prioritized allocator's staged solve; measured: RK4 48 s, prioritized 27 s, unbounded 7 s)."""
 
 
 def _slow_entries() -> frozenset[str]:

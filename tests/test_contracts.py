@@ -9,17 +9,25 @@ jit/vmap/grad-able' (and that the simulator's scalarised layout computes the sam
 2. ``vmap == loop``: the call vmapped over three inputs equals a Python loop over them.
 3. ``scalarised == plain``: :func:`morphquad.scalarize.scalarize` of the call equals the call;
    the part that runs inside the time loop needs no whole-array fallback (strict mode).
-4. Gradients of a scalar function of the output, with respect to the input and to the
-   implementation's float parameters: the same eager, under ``jit`` and scalarised, and equal
-   to a central finite difference.
+4. Gradients of a scalar function of the output, with respect to the input (time,
+   measurement, state) and to the implementation's float parameters (``eqx.filter_grad``
+   leaves): the same under ``jit`` and scalarised, equal to a central finite difference of the
+   eager function along a random direction, and (``-m slow``: reverse mode op by op costs about
+   3 s an entry) equal to the eager gradient.
 
 Source of every expected value: an independent evaluation of the same function (eager, looped,
 unscalarised), or a finite difference of the eager function for the gradients.
+
+Run time: the default run (one instance of every class of the light interfaces) takes about
+35 s on 2 cores, most of it in the eager references (every primitive is compiled on its first
+op-by-op use); the integrators, the allocators and the option variants run with ``-m slow``
+(tests/helpers.py, ``SLOW``).
 """
 
 from __future__ import annotations
 
 import functools
+import importlib
 import inspect
 import pkgutil
 
@@ -168,7 +176,10 @@ def _package_classes():
     for info in pkgutil.walk_packages(morphquad.__path__, "morphquad."):
         if info.name.rsplit(".", 1)[-1] == "__main__":
             continue  # running it is what importing it does
-        modules.append(pytest.importorskip(info.name))
+        try:
+            modules.append(importlib.import_module(info.name))
+        except ImportError:  # an optional extra (dask, matplotlib, ...) not installed
+            continue
     for mod in modules:
         for _, obj in inspect.getmembers(mod, inspect.isclass):
             if obj.__module__.startswith("morphquad"):
@@ -224,8 +235,8 @@ def test_registry_entries_match_their_interface():
 
 
 # ------------------------------------------------------------------------- the contracts
-# Each entry is compiled twice in all (plain and scalarised), each compiled function returning
-# everything the tests compare: the compiles dominate the run time.
+# Each entry is evaluated eagerly once (cached, shared by the tests) and compiled twice in all
+# (plain and scalarised), each compiled function returning everything the tests compare.
 
 
 @functools.cache
