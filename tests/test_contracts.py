@@ -65,15 +65,10 @@ def _param(e):
 
 
 ALL = [_param(e) for e in ENTRIES]
-KNOWN_FAILURES = {
-    "schedule-servo-step-still-arm": (
-        "ServoStep.__call__: sign(delta) * min(travelled, |delta|) has a zero derivative in "
-        "`end` where delta = end - start = 0, but theta = end for every nearby end once "
-        "t > t0 (d theta / d end = 1); start + clip(delta, -travelled, travelled) fixes it"
-    )
-}
-"""Parameter-gradient contract failures of the package (reported, not fixed here): strict
-xfails, so that a fix shows up as an unexpected pass."""
+KNOWN_FAILURES: dict[str, str] = {}
+"""Parameter-gradient contract failures of the package: strict xfails, so that a fix shows up
+as an unexpected pass. (ServoStep's zero derivative in ``end`` for an arm that stays put was
+one; morphing.ServoStep now clips instead of sign * min.)"""
 
 
 def _param_grad(e):

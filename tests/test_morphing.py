@@ -1,5 +1,6 @@
 """Arm-angle schedules: exact values, derivatives, durations, configuration and validation."""
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -202,3 +203,11 @@ def test_config_error_names_source_file():
 def test_construction_errors(build, match):
     with pytest.raises(ConfigError, match=match):
         build()
+
+
+def test_servo_step_gradient_in_end_for_an_arm_that_stays_put():
+    # exact: once travel has begun, a nearby end is reached, so d theta / d end = 1 for every
+    # arm, including one whose end equals its start (sign(delta) * min(...) gave 0 there)
+    s = ServoStep(jnp.full(4, 0.5), jnp.array([0.7, 0.3, 0.5, 0.5]), 0.0, 1.0)
+    g = eqx.filter_grad(lambda m: m(1.0).sum())(s)
+    np.testing.assert_allclose(np.asarray(g.end), np.ones(4), rtol=0, atol=0)

@@ -316,7 +316,9 @@ class ServoStep(AbstractMorphSchedule):
         """
         delta = self.end - self.start
         travelled = self.rate_limit * jnp.maximum(_as_float(t) - self.t0, 0.0)
-        return self.start + jnp.sign(delta) * jnp.minimum(travelled, jnp.abs(delta))
+        # clip, not sign(delta) * min(travelled, |delta|): same values, and the derivative with
+        # respect to ``end`` stays 1 for an arm that does not move (sign' = 0 at delta = 0)
+        return self.start + jnp.clip(delta, -travelled, travelled)
 
     def rate(self, t: ArrayLike) -> Array:
         """Right derivative: ``sign(delta) rate_limit`` while an arm moves, else 0, rad/s, ``(4,)``."""
