@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 import morphquad.reproduce as reproduce_mod
+from morphquad.cli.reproduce import main
 from morphquad.errors import ConfigError, ExitStatus
 from morphquad.plotting import plot_run
 from morphquad.reproduce import (
@@ -23,7 +24,6 @@ from morphquad.reproduce import (
     THIN_MARGIN,
     Report,
     analysis,
-    main,
     reproduce,
     runs,
 )
