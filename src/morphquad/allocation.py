@@ -17,7 +17,7 @@ The paper's Eq. 12 with unsigned distances and a fixed sign pattern is ``rows="p
 from __future__ import annotations
 
 import abc
-from typing import Literal, final
+from typing import Literal, cast, final
 
 import equinox as eqx
 import jax
@@ -316,7 +316,7 @@ def allocate(
             "the rotor diagonals (r1 - r3) and (r2 - r4) are (nearly) parallel at these arm "
             "angles. Fix: avoid this shape or move the hinges off the body centre."
         )
-    return out
+    return cast("AllocationResult", out)
 
 
 class AbstractAllocator(eqx.Module):

@@ -15,7 +15,7 @@ sees the input actually applied after saturation.
 from __future__ import annotations
 
 import abc
-from typing import Any, Literal
+from typing import Any, Literal, cast
 
 import equinox as eqx
 import jax
@@ -346,7 +346,7 @@ class CascadeController(eqx.Module):
         """Controller state from the first measurement and the current rotor speeds (rad/s)."""
         pos = tuple(c.init(meas.pos_w[i]) for i, c in enumerate(self.position))
         att = tuple(c.init(meas.euler[i]) for i, c in enumerate(self.attitude))
-        return CascadeState(pos, att, jnp.asarray(rotor_speed), self.input_gains(meas.arm_angle))  # type: ignore[arg-type]
+        return CascadeState(pos, att, jnp.asarray(rotor_speed), self.input_gains(meas.arm_angle))
 
     def step(
         self, state: CascadeState, meas: Measurement, ref: Reference
@@ -408,7 +408,7 @@ class CascadeController(eqx.Module):
             c.applied(s, acc_applied[i], one)
             for i, (c, s) in enumerate(zip(self.position, pos_states, strict=True))
         ]
-        new = CascadeState(tuple(pos_states), tuple(att_states), model_next, state.b_nominal)  # type: ignore[arg-type]
+        new = CascadeState(tuple(pos_states), tuple(att_states), model_next, state.b_nominal)
         out = CascadeOutput(
             rotor_command=cmd,
             acc_cmd=acc_cmd,
@@ -423,10 +423,10 @@ class CascadeController(eqx.Module):
     def attitude_estimates(self, state: CascadeState) -> Estimate:
         """Estimates of the three attitude channels, stacked (fields of shape (3,))."""
         ests = [c.estimate(s) for c, s in zip(self.attitude, state.attitude, strict=True)]
-        return jax.tree_util.tree_map(lambda *x: jnp.stack(x), *ests)
+        return cast("Estimate", jax.tree_util.tree_map(lambda *x: jnp.stack(x), *ests))
 
 
 def acc_cmd_direction(acc_cmd: Array, gravity: float) -> Array:
     """Unit thrust direction ``R e3`` realising ``acc_cmd`` (NED): ``(g e3 - a) / |g e3 - a|``."""
     t = jnp.array([0.0, 0.0, gravity]) - acc_cmd
-    return t / jnp.linalg.norm(t)
+    return cast("Array", t / jnp.linalg.norm(t))

@@ -14,7 +14,7 @@ import abc
 import functools
 import math
 from collections.abc import Callable, Mapping, Sequence
-from typing import Any, Literal
+from typing import Any, Literal, cast
 
 import equinox as eqx
 import jax
@@ -453,7 +453,7 @@ def dryden_series(
         dt: sample time, s, > 0.
         n_steps: number of samples (static int >= 1).
     """
-    return _dryden(turbulence, key, _check_series(dt, n_steps), int(n_steps))
+    return cast("Array", _dryden(turbulence, key, _check_series(dt, n_steps), int(n_steps)))
 
 
 def _check_series(dt: float | Array, n_steps: int) -> Array:
@@ -496,7 +496,7 @@ def wind_series(wind: Wind, key: Array, dt: float | Array, n_steps: int) -> Arra
         dt: sample time, s, > 0.
         n_steps: number of samples (static int).
     """
-    return _wind_series(wind, key, _check_series(dt, n_steps), int(n_steps))
+    return cast("Array", _wind_series(wind, key, _check_series(dt, n_steps), int(n_steps)))
 
 
 @functools.partial(jax.jit, static_argnums=3)
@@ -507,7 +507,7 @@ def _wind_series(wind: Wind, key: Array, dt: Array, n_steps: int) -> Array:
     uvw = _dryden(wind.turbulence, key, dt, n_steps)
     psi = jnp.arctan2(wind.mean_w[1], wind.mean_w[0])
     c, s = jnp.cos(psi), jnp.sin(psi)
-    return v + uvw @ jnp.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]).T
+    return cast("Array", v + uvw @ jnp.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]).T)
 
 
 DEFAULT_DRAG_COEFFS: tuple[float, float, float] = (0.2, 0.2, 0.05)
@@ -661,4 +661,4 @@ def wind_from_config(
         c, sec = cfg["turbulence"], f"{section}.turbulence"
         _table(c, ("airspeed", "sigma", "length_scale"), (), sec, source)
         kw["turbulence"] = _build(DrydenTurbulence, sec, source, {}, **_values(c, sec, source))
-    return _build(Wind, section, source, {}, **kw)
+    return cast("Wind", _build(Wind, section, source, {}, **kw))

@@ -13,6 +13,8 @@ All functions are pure, accept leading batch axes ``...`` and are jit-, vmap- an
 
 from __future__ import annotations
 
+from typing import cast
+
 import jax.numpy as jnp
 from jax import Array
 from jax.typing import ArrayLike
@@ -73,7 +75,7 @@ def quat_derivative(quat_wb: ArrayLike, omega_b: ArrayLike) -> Array:
 def quat_normalize(quat: ArrayLike) -> Array:
     """Return the unit quaternion along ``quat``, shape (..., 4)."""
     q = jnp.asarray(quat)
-    return q / jnp.linalg.norm(q, axis=-1, keepdims=True)
+    return cast("Array", q / jnp.linalg.norm(q, axis=-1, keepdims=True))
 
 
 def quat_from_euler(euler: ArrayLike) -> Array:

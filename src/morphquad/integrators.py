@@ -10,7 +10,7 @@ names one in ``[plant] integrator``; :func:`integrator_from_name` maps the name 
 from __future__ import annotations
 
 import abc
-from typing import ClassVar
+from typing import ClassVar, cast
 
 import equinox as eqx
 import jax.numpy as jnp
@@ -71,7 +71,7 @@ class AbstractIntegrator(eqx.Module):
 def _rotors_without_lag(state: PlantState, inp: PlantInput, airframe: Airframe) -> PlantState:
     no_lag = ~(airframe.rotor_time_constant > 0)
     speed = jnp.where(no_lag, inp.rotor_command, state.rotor_speed)
-    return eqx.tree_at(lambda s: s.rotor_speed, state, speed)
+    return cast("PlantState", eqx.tree_at(lambda s: s.rotor_speed, state, speed))
 
 
 class RK4(AbstractIntegrator):

@@ -18,6 +18,7 @@ Conventions shared by every function:
 from __future__ import annotations
 
 import functools
+from typing import cast
 
 import jax
 import jax.numpy as jnp
@@ -254,7 +255,7 @@ def estimation_error(
     t: ArrayLike, true: ArrayLike, est: ArrayLike, t_from: ArrayLike | None = None
 ) -> Array:
     """RMS estimation error ``rmse(t, est - true, t_from)``, unit of the signal, shape ``(...)``."""
-    return rmse(t, _f(est) - _f(true), t_from)
+    return cast("Array", rmse(t, _f(est) - _f(true), t_from))
 
 
 @jax.jit

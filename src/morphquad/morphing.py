@@ -27,7 +27,7 @@ from __future__ import annotations
 import abc
 import math
 from collections.abc import Mapping, Sequence
-from typing import Any, Self
+from typing import Any, Self, cast
 
 import equinox as eqx
 import jax
@@ -140,7 +140,7 @@ class AbstractMorphSchedule(eqx.Module):
             d theta / dt, rad/s, shape ``(4,)``.
         """
         t = _as_float(t)
-        return jax.jvp(self.__call__, (t,), (jnp.ones_like(t),))[1]
+        return cast("Array", jax.jvp(self.__call__, (t,), (jnp.ones_like(t),))[1])
 
 
 class Hold(AbstractMorphSchedule):
@@ -195,7 +195,7 @@ class _Ramp(AbstractMorphSchedule):
     @classmethod
     def from_deg(cls, start_deg: _Angles, end_deg: _Angles, t0: float, t1: float) -> Self:
         """Build from angles in degrees (shape ``(4,)``) and times in s."""
-        return cls(_deg(start_deg), _deg(end_deg), _as_float(t0), _as_float(t1))  # type: ignore[call-arg]
+        return cls(_deg(start_deg), _deg(end_deg), _as_float(t0), _as_float(t1))
 
     def _phase(self, t: ArrayLike) -> Array:
         """Normalised time s in [0, 1] (clipped), scalar."""

@@ -33,7 +33,7 @@ import copy
 import math
 import warnings
 from collections.abc import Sequence
-from typing import Any, Literal
+from typing import Any, Literal, cast
 
 import equinox as eqx
 import jax
@@ -124,7 +124,7 @@ def _float_dtype(dtype: Any) -> np.dtype:
         raise ConfigError("dtype", dtype, "a floating dtype such as float32 or float64") from None
     if not np.issubdtype(dt, np.floating):
         raise ConfigError("dtype", dtype, "a floating dtype such as float32 or float64")
-    return dt
+    return cast("np.dtype", dt)
 
 
 def binomial_gains(extended_states: int, bandwidth: float) -> np.ndarray:
@@ -524,7 +524,7 @@ def _scaled_error_matrix(obs: GPIObserver) -> np.ndarray:
     phi, _, k = _design64(obs)
     c = np.eye(len(k))[0]
     if obs.discretization == "zoh":
-        return (np.eye(len(k)) - np.outer(k, c)) @ phi
+        return cast("np.ndarray", (np.eye(len(k)) - np.outer(k, c)) @ phi)
     return phi - np.outer(k, c)
 
 
@@ -554,7 +554,7 @@ def discrete_matrices(obs: GPIObserver) -> tuple[np.ndarray, np.ndarray, np.ndar
 def discrete_error_matrix(obs: GPIObserver) -> np.ndarray:
     """Physical homogeneous error matrix: ``(I - L C) Phi`` (zoh) or ``I + dt (A - L C)`` (euler)."""
     s = obs.scale ** np.arange(obs.extended_states + 2)
-    return s[:, None] * _scaled_error_matrix(obs) / s[None, :]
+    return cast("np.ndarray", s[:, None] * _scaled_error_matrix(obs) / s[None, :])
 
 
 def discrete_characteristic_polynomial(obs: GPIObserver) -> np.ndarray:

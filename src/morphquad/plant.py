@@ -31,7 +31,7 @@ angle accelerations.
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import Literal, cast
 
 import equinox as eqx
 import jax
@@ -231,7 +231,7 @@ def _solve3(a: Array, b: Array) -> Array:
 
 
 def _axpy(a: float | Array, x: PlantState, y: PlantState) -> PlantState:
-    return jax.tree_util.tree_map(lambda xi, yi: yi + a * xi, x, y)
+    return cast("PlantState", jax.tree_util.tree_map(lambda xi, yi: yi + a * xi, x, y))
 
 
 def rk4_step(
@@ -268,7 +268,7 @@ def rk4_step(
     k4 = f(_axpy(dt, k3, state))
     incr = jax.tree_util.tree_map(lambda a, b, c, d: (a + 2 * b + 2 * c + d) / 6, k1, k2, k3, k4)
     new = _axpy(dt, incr, state)
-    return eqx.tree_at(lambda s: s.quat_wb, new, quat_normalize(new.quat_wb))
+    return cast("PlantState", eqx.tree_at(lambda s: s.quat_wb, new, quat_normalize(new.quat_wb)))
 
 
 def angular_momentum_world(

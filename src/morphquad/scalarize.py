@@ -234,7 +234,7 @@ def _is_const(x: Any) -> bool:
 
 
 def _plain_dtype(aval: Any) -> bool:
-    return not jax.dtypes.issubdtype(aval.dtype, jax.dtypes.extended)
+    return not jnp.issubdtype(aval.dtype, jax.dtypes.extended)
 
 
 class _Evaluator:
@@ -246,7 +246,7 @@ class _Evaluator:
     def to_sc(self, v: Any) -> np.ndarray:
         """Object array of scalars from an array (or an object array, unchanged)."""
         if _is_sc(v):
-            return v
+            return cast("np.ndarray", v)
         shape = np.shape(v)
         out = np.empty(shape, dtype=object)
         if not shape:
@@ -553,7 +553,7 @@ def _bind(prim: Any, *xs: Any, **params: Any) -> Any:
     return prim.bind(*xs, **params)
 
 
-def _elementwise(prim: Any, xs: list[np.ndarray], params: dict, avals: list[Any]) -> Any:
+def _elementwise(prim: Any, xs: list[np.ndarray], params: dict[str, Any], avals: list[Any]) -> Any:
     shape = avals[0].shape
     xs = [np.broadcast_to(x, shape) for x in xs]  # clamp takes scalar bounds
     out = np.empty(shape, dtype=object)
@@ -571,7 +571,7 @@ def _pairwise(op: Callable[[Any, Any], Any], items: list[Any]) -> Any:
     return items[0]
 
 
-def _reduce(prim: Any, xs: list[np.ndarray], params: dict, avals: list[Any]) -> Any:
+def _reduce(prim: Any, xs: list[np.ndarray], params: dict[str, Any], avals: list[Any]) -> Any:
     (x,) = xs
     axes = tuple(params["axes"])
     keep = [d for d in range(x.ndim) if d not in axes]
@@ -585,7 +585,7 @@ def _reduce(prim: Any, xs: list[np.ndarray], params: dict, avals: list[Any]) -> 
     return out
 
 
-def _dot_general(prim: Any, xs: list[np.ndarray], params: dict, avals: list[Any]) -> Any:
+def _dot_general(prim: Any, xs: list[np.ndarray], params: dict[str, Any], avals: list[Any]) -> Any:
     lhs, rhs = xs
     (lc, rc), (lb, rb) = params["dimension_numbers"]
     lfree = [d for d in range(lhs.ndim) if d not in lc and d not in lb]
@@ -608,7 +608,9 @@ def _dot_general(prim: Any, xs: list[np.ndarray], params: dict, avals: list[Any]
     return out
 
 
-def _broadcast_in_dim(prim: Any, xs: list[np.ndarray], params: dict, avals: list[Any]) -> Any:
+def _broadcast_in_dim(
+    prim: Any, xs: list[np.ndarray], params: dict[str, Any], avals: list[Any]
+) -> Any:
     (x,) = xs[:1]
     shape = tuple(params["shape"])
     expanded = [1] * len(shape)
@@ -617,22 +619,22 @@ def _broadcast_in_dim(prim: Any, xs: list[np.ndarray], params: dict, avals: list
     return np.broadcast_to(x.reshape(expanded), shape).copy()
 
 
-def _reshape(prim: Any, xs: list[np.ndarray], params: dict, avals: list[Any]) -> Any:
+def _reshape(prim: Any, xs: list[np.ndarray], params: dict[str, Any], avals: list[Any]) -> Any:
     x = xs[0]
     if params.get("dimensions") is not None:  # a transposing reshape: transpose first
         x = np.transpose(x, params["dimensions"])
     return x.reshape(tuple(params["new_sizes"])).copy()
 
 
-def _squeeze(prim: Any, xs: list[np.ndarray], params: dict, avals: list[Any]) -> Any:
+def _squeeze(prim: Any, xs: list[np.ndarray], params: dict[str, Any], avals: list[Any]) -> Any:
     return xs[0].reshape(avals[0].shape)
 
 
-def _transpose(prim: Any, xs: list[np.ndarray], params: dict, avals: list[Any]) -> Any:
+def _transpose(prim: Any, xs: list[np.ndarray], params: dict[str, Any], avals: list[Any]) -> Any:
     return np.transpose(xs[0], params["permutation"]).copy()
 
 
-def _slice(prim: Any, xs: list[np.ndarray], params: dict, avals: list[Any]) -> Any:
+def _slice(prim: Any, xs: list[np.ndarray], params: dict[str, Any], avals: list[Any]) -> Any:
     strides = params["strides"] or (1,) * xs[0].ndim
     idx = tuple(
         slice(s, e, k)
@@ -641,15 +643,17 @@ def _slice(prim: Any, xs: list[np.ndarray], params: dict, avals: list[Any]) -> A
     return xs[0][idx].copy()
 
 
-def _concatenate(prim: Any, xs: list[np.ndarray], params: dict, avals: list[Any]) -> Any:
+def _concatenate(prim: Any, xs: list[np.ndarray], params: dict[str, Any], avals: list[Any]) -> Any:
     return np.concatenate(xs, axis=params["dimension"])
 
 
-def _stack(prim: Any, xs: list[np.ndarray], params: dict, avals: list[Any]) -> Any:
+def _stack(prim: Any, xs: list[np.ndarray], params: dict[str, Any], avals: list[Any]) -> Any:
     return np.stack(xs, axis=params["axis"])
 
 
-def _dynamic_slice(prim: Any, xs: list[np.ndarray], params: dict, avals: list[Any]) -> Any:
+def _dynamic_slice(
+    prim: Any, xs: list[np.ndarray], params: dict[str, Any], avals: list[Any]
+) -> Any:
     x, idx = xs[0], xs[1:]
     for d, (i, k) in enumerate(zip(idx, params["slice_sizes"], strict=True)):
         n, start = x.shape[d], cast(Any, i[()])
@@ -680,23 +684,25 @@ def _same_dtype(a: Any, b: Any) -> tuple[Any, Any]:
     return lax.convert_element_type(a, dt), lax.convert_element_type(b, dt)
 
 
-def _bitcast_convert_type(prim: Any, xs: list[np.ndarray], params: dict, avals: list[Any]) -> Any:
+def _bitcast_convert_type(
+    prim: Any, xs: list[np.ndarray], params: dict[str, Any], avals: list[Any]
+) -> Any:
     (x,) = xs
     if x.shape != avals[0].shape:  # a change of width adds or removes an axis
         raise _FallbackError
     return _elementwise(prim, xs, params, avals)
 
 
-def _rev(prim: Any, xs: list[np.ndarray], params: dict, avals: list[Any]) -> Any:
+def _rev(prim: Any, xs: list[np.ndarray], params: dict[str, Any], avals: list[Any]) -> Any:
     return np.flip(xs[0], axis=tuple(params["dimensions"])).copy()
 
 
-def _split(prim: Any, xs: list[np.ndarray], params: dict, avals: list[Any]) -> Any:
+def _split(prim: Any, xs: list[np.ndarray], params: dict[str, Any], avals: list[Any]) -> Any:
     cuts = np.cumsum(params["sizes"])[:-1]
     return [p.copy() for p in np.split(xs[0], cuts, axis=params["axis"])]
 
 
-def _iota(prim: Any, xs: list[np.ndarray], params: dict, avals: list[Any]) -> Any:
+def _iota(prim: Any, xs: list[np.ndarray], params: dict[str, Any], avals: list[Any]) -> Any:
     shape, dim = tuple(params["shape"]), params["dimension"]
     vals = np.broadcast_to(
         np.arange(shape[dim], dtype=params["dtype"]).reshape(
@@ -769,7 +775,7 @@ _EXPENSIVE = {
 
 def _eval_materialized(
     jaxpr: Any, consts: Sequence[Any], args: Sequence[Any], cost_min: int
-) -> list:
+) -> list[Any]:
     """Evaluate a (scalar) jaxpr, keeping costly values used twice or more in memory.
 
     A value that costs at least ``cost_min`` operations to compute goes through an XLA

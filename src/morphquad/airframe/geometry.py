@@ -7,7 +7,7 @@ of the parts moving relative to the body (:func:`internal_angular_momentum`).
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, cast
 
 import equinox as eqx
 import jax
@@ -191,7 +191,7 @@ def inertia_rate(airframe: Airframe, arm_angles: ArrayLike, arm_rates: ArrayLike
     theta = jnp.asarray(arm_angles, dtype=airframe.body_mass.dtype)
     rates = jnp.asarray(arm_rates, dtype=theta.dtype)
     _, dj = jax.jvp(lambda a: mass_properties(airframe, a).inertia, (theta,), (rates,))
-    return dj
+    return cast("Array", dj)
 
 
 def internal_angular_momentum(

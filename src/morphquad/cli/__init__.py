@@ -46,7 +46,7 @@ class _Parser(argparse.ArgumentParser):
         kwargs.setdefault("formatter_class", argparse.ArgumentDefaultsHelpFormatter)
         super().__init__(*args, **kwargs)
 
-    def error(self, message: str) -> Any:  # type: ignore[override]
+    def error(self, message: str) -> Any:
         print(f"morphquad: error: {message} (see {self.prog} --help)", file=sys.stderr)
         raise SystemExit(2)
 

@@ -14,7 +14,9 @@ from ..errors import ConfigError
 __all__ = ["airframe_report", "check_arms_deg", "main", "print_airframe"]
 
 
-def airframe_report(name_or_path: str = "default", arms_deg: Sequence[float] | None = None) -> dict:
+def airframe_report(
+    name_or_path: str = "default", arms_deg: Sequence[float] | None = None
+) -> dict[str, Any]:
     """Mass properties, allocation matrix and authority for the X, H and given shapes.
 
     Hover uses the plant's gravity, :data:`morphquad.plant.GRAVITY` (m/s^2).
@@ -113,7 +115,7 @@ def check_arms_deg(af: Any, arms_deg: Sequence[float]) -> list[float]:
     return vals
 
 
-def print_airframe(rep: dict) -> None:
+def print_airframe(rep: dict[str, Any]) -> None:
     """Print an :func:`airframe_report` as text (``morphquad airframe`` without ``--json``)."""
     print(f"airframe: {rep['airframe']} (from {rep.get('source', 'a preset')})")
     for label, s in rep["shapes"].items():

@@ -231,8 +231,8 @@ class ControllerConfig:
         )
         return CascadeController(
             airframe=airframe,
-            attitude=att,  # type: ignore[arg-type]
-            position=pos,  # type: ignore[arg-type]
+            attitude=att,
+            position=pos,
             dt=dt,
             b_mode=self.b_mode,
             mapping=self.mapping,

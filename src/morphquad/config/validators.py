@@ -22,7 +22,7 @@ import dataclasses
 import difflib
 import math
 from collections.abc import Callable, Iterator, Mapping, Sequence
-from typing import Any, get_args
+from typing import Any, cast, get_args
 
 import jax
 import numpy as np
@@ -95,7 +95,7 @@ class Rule:
         with np.errstate(invalid="ignore"):
             ok = np.asarray(self.test(v), bool)
         ok = ok.reshape((*v.shape[:batch_ndim], -1))
-        return np.all(ok, -1)
+        return cast("np.ndarray", np.all(ok, -1))
 
     def check(self, value: Any, field: str, source: str | None = None, unit: str = "") -> Any:
         """``value`` unchanged if valid (or a tracer), else :class:`ConfigError`."""
@@ -131,8 +131,11 @@ def valid_mask(value: Any, rules: Rule | Sequence[Rule], batch_ndim: int = 1) ->
 
 def _sym(j: np.ndarray) -> np.ndarray:
     scale = np.max(np.abs(j), axis=(-2, -1))
-    return np.all(
-        np.abs(j - np.swapaxes(j, -1, -2)) <= 1e-9 * scale[..., None, None] + 1e-15, (-2, -1)
+    return cast(
+        "np.ndarray",
+        np.all(
+            np.abs(j - np.swapaxes(j, -1, -2)) <= 1e-9 * scale[..., None, None] + 1e-15, (-2, -1)
+        ),
     )
 
 
@@ -142,13 +145,13 @@ def _eig(j: np.ndarray) -> np.ndarray:
 
 
 def _pd(j: np.ndarray) -> np.ndarray:
-    return np.all(np.isfinite(j), (-2, -1)) & (_eig(j)[..., 0] > 0)
+    return cast("np.ndarray", np.all(np.isfinite(j), (-2, -1)) & (_eig(j)[..., 0] > 0))
 
 
 def _triangle(ev: np.ndarray) -> np.ndarray:
     a, b, c = ev[..., 0], ev[..., 1], ev[..., 2]
     k = 1 - 1e-9  # rounding of the moments of a flat body (a + b = c exactly)
-    return (a + b >= c * k) & (a + c >= b * k) & (b + c >= a * k)
+    return cast("np.ndarray", (a + b >= c * k) & (a + c >= b * k) & (b + c >= a * k))
 
 
 FINITE = Rule("finite values", np.isfinite, "replace NaN or infinite entries")
@@ -345,7 +348,7 @@ def airframe_faults(
 
 def _batch(ok: np.ndarray, batch_ndim: int) -> np.ndarray:
     ok = np.asarray(ok, bool)
-    return np.all(ok.reshape((*ok.shape[:batch_ndim], -1)), -1)
+    return cast("np.ndarray", np.all(ok.reshape((*ok.shape[:batch_ndim], -1)), -1))
 
 
 def check_airframe(

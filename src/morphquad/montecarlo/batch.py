@@ -10,7 +10,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from collections.abc import Callable, Mapping, Sequence
-from typing import Any, Literal
+from typing import Any, Literal, cast
 
 import equinox as eqx
 import jax
@@ -223,7 +223,7 @@ def batch_run(
         )
         return _metrics_jax(acc, model.dt), status, step_end
 
-    return jax.vmap(one)(values, keys)
+    return cast("tuple[dict[str, jax.Array], jax.Array, jax.Array]", jax.vmap(one)(values, keys))
 
 
 _PLANS: dict[tuple[Any, ...], _Plan] = {}
@@ -498,12 +498,12 @@ class BatchResult:
     @property
     def ok(self) -> np.ndarray:
         """Mask of the runs that completed their duration."""
-        return self.status == ExitStatus.SUCCESS.code
+        return cast("np.ndarray", self.status == ExitStatus.SUCCESS.code)
 
     @property
     def invalid(self) -> np.ndarray:
         """Mask of the runs whose drawn parameters failed a validator (not simulated)."""
-        return self.status == ExitStatus.INVALID_PARAMETERS.code
+        return cast("np.ndarray", self.status == ExitStatus.INVALID_PARAMETERS.code)
 
     @property
     def failure_rate(self) -> float:

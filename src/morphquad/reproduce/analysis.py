@@ -7,7 +7,7 @@ formatting is shared by the verdicts and the report.
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
@@ -83,12 +83,12 @@ def true_disturbance(result: Any, timing: str = "sample") -> np.ndarray:
     if timing not in ("sample", "mid"):
         raise ValueError(f"timing: got {timing!r}, expected 'sample' or 'mid'")
     ext = external_at_samples(result) if timing == "sample" else np.asarray(result["d_ext"])
-    return np.asarray(result["f_true"]) + ext
+    return cast("np.ndarray", np.asarray(result["f_true"]) + ext)
 
 
 def estimation_metrics(
     result: Any, channels: list[int], t_from: float = T_FROM, timing: str = "sample"
-) -> dict:
+) -> dict[str, Any]:
     """GPI (controller) and ESO (monitor) estimates vs the true lumped disturbance f_true + d_ext.
 
     The truth is taken at the estimate's own sample instant (``timing``, see
@@ -131,7 +131,7 @@ def morph_window(result: Any) -> tuple[float, float] | None:
     return float(t[moving[0]]), float(t[moving[-1] + 1])
 
 
-def internal_lag_metrics(result: Any, channels: list[int]) -> dict:
+def internal_lag_metrics(result: Any, channels: list[int]) -> dict[str, Any]:
     """Lag (s) of both estimates on the internal part of the disturbance, during the morph.
 
     Internal part: the true lumped disturbance minus the known external one, which is ``f_true``
@@ -169,7 +169,7 @@ def internal_lag_metrics(result: Any, channels: list[int]) -> dict:
     return out
 
 
-def sine_estimation(result: Any, channels: list[int], t_from: float = T_FROM) -> dict:
+def sine_estimation(result: Any, channels: list[int], t_from: float = T_FROM) -> dict[str, Any]:
     """RMS estimation errors under a sine disturbance, at consistent times and half a sample off.
 
     ``rms_error``: against the truth at the estimate's sample instant; ``rms_error_mid``: against
@@ -201,7 +201,7 @@ def sine_estimation(result: Any, channels: list[int], t_from: float = T_FROM) ->
     return out
 
 
-def step_metrics(result: Any, ch: int, t_from: float = 0.5) -> dict:
+def step_metrics(result: Any, ch: int, t_from: float = 0.5) -> dict[str, Any]:
     """Response of both estimates to the steps of a square-wave disturbance on channel ``ch``.
 
     For every edge of ``d_ext`` after ``t_from``: the 90 % rise time, the overshoot as a fraction
@@ -253,7 +253,7 @@ def _segments(result: Any) -> list[tuple[float, float]]:
     return [(s + SETTLE_AFTER, e) for s, e in zip(starts, ends, strict=True)]
 
 
-def position_metrics(result: Any) -> dict:
+def position_metrics(result: Any) -> dict[str, Any]:
     """Position error metrics of one run (m, s).
 
     ``rmse``: RMS of |p - p_ref| over the run; ``peak_after_3s`` and ``oscillation_after_3s`` (max
@@ -295,7 +295,7 @@ def position_metrics(result: Any) -> dict:
     }
 
 
-def _attitude_summary(result: Any) -> dict:
+def _attitude_summary(result: Any) -> dict[str, Any]:
     t = result.t
     eul = result["euler"]
     yaw_err = np.rad2deg(np.abs(np.angle(np.exp(1j * (eul[:, 2] - result["yaw_ref"])))))
@@ -314,7 +314,10 @@ def first_saturation_time(result: Any) -> float | None:
 
 
 def _yaw_error(res: Any) -> np.ndarray:
-    return np.abs(np.angle(np.exp(1j * (np.asarray(res["euler"])[:, 2] - res["yaw_ref"]))))
+    return cast(
+        "np.ndarray",
+        np.abs(np.angle(np.exp(1j * (np.asarray(res["euler"])[:, 2] - res["yaw_ref"])))),
+    )
 
 
 def yaw_growth_fit(res: Any, t_to: float | None = None) -> dict[str, Any]:

@@ -24,7 +24,7 @@ Every stage takes the :class:`~morphquad.sim.SimModel` first; replace one with
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import Any, NamedTuple
+from typing import Any, NamedTuple, cast
 
 import equinox as eqx
 import jax
@@ -210,7 +210,7 @@ def _euler_accel(state: PlantState, deriv: PlantState) -> Array:
         return euler_rate_matrix(euler_from_quat(q)) @ w
 
     _, acc = jax.jvp(rate, (state.quat_wb, state.omega_b), (deriv.quat_wb, deriv.omega_b))
-    return acc
+    return cast("Array", acc)
 
 
 def truth(model: SimModel, state: PlantState, inp: PlantInput, b: Array) -> Truth:
