@@ -313,11 +313,7 @@ def run_study(
             path does not exist in this scenario (nothing is written then).
         StudyInterrupted: Ctrl-C (a ``KeyboardInterrupt``); the finished chunks are saved.
     """
-    if not isinstance(scenario, Scenario):
-        raise TypeError(
-            f"run_study: scenario must be a morphquad.Scenario, got {type(scenario).__name__} "
-            f"{scenario!r}; load it first: run_study(morphquad.load_scenario(...), ...)"
-        )
+    _require_scenario(scenario)
     specs = parse_vary(vary)
     size, n_chunks = _chunk_layout(n_runs, chunk_size, True, seed)
     _scalarized(scenario, int(n_runs), size, layout)  # checks ``layout``
@@ -344,6 +340,15 @@ def run_study(
     if len(done) == n_chunks:
         write_report(result, out, figures=figures)
     return result
+
+
+def _require_scenario(scenario: object) -> None:
+    """A ``TypeError`` that says how to load one, unless ``scenario`` is a :class:`Scenario`."""
+    if not isinstance(scenario, Scenario):
+        raise TypeError(
+            f"run_study: scenario must be a morphquad.Scenario, got {type(scenario).__name__} "
+            f"{scenario!r}; load it first: run_study(morphquad.load_scenario(...), ...)"
+        )
 
 
 def _study_manifest(
