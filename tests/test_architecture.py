@@ -299,6 +299,7 @@ def _batch(bits: str) -> dict:
     return json.loads(proc.stdout.strip().splitlines()[-1])
 
 
+@pytest.mark.slow  # two fresh interpreters compile a batch (~13 s)
 def test_float32_without_x64_and_float64_with_the_one_line():
     f32, f64 = _batch("32"), _batch("64")
     assert f32["x64"] is False  # importing morphquad changed nothing

@@ -287,7 +287,16 @@ def _docs_with(slow: bool) -> list[str]:
     return [str(p.relative_to(ROOT)) for p in DOCS if any(s.slow == slow for s in doc_steps(p))]
 
 
-@pytest.mark.parametrize("doc", _docs_with(slow=False))
+HEAVY_FAST = {"docs/tutorial.md", "docs/extending.md"}
+"""Docs whose fast steps alone take 8-10 s (each compiles a closed loop): their fast test runs
+with the slow ones, to keep the default run under the README's five minutes; the slow test
+reruns every step of them anyway."""
+
+
+@pytest.mark.parametrize(
+    "doc",
+    [pytest.param(d, marks=pytest.mark.slow) if d in HEAVY_FAST else d for d in _docs_with(False)],
+)
 def test_doc_runs_fast_steps(doc, tmp_path):
     run_doc(doc, tmp_path, include_slow=False)
 

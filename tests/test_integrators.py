@@ -80,6 +80,7 @@ def test_rk4_is_plant_rk4_step(af):
         np.testing.assert_array_equal(x, y)  # exact: the same function
 
 
+@pytest.mark.slow  # three closed-loop compiles (~5 s)
 def test_semi_implicit_euler_converges_at_first_order_to_rk4(af):
     s, inp = _tumbling(af)
     t_end = 0.2

@@ -188,6 +188,7 @@ def test_every_exit_status_is_produced():
     }
 
 
+@pytest.mark.slow  # compiles a run and its gradient (~15 s on 2 cores)
 def test_a_replaced_stage_is_used():
     model = build_model(Scenario(duration=0.05))
     stages = DEFAULT_STAGES._replace(status=lambda m, s, singular: jnp.asarray(1))
@@ -266,6 +267,7 @@ def _final_position_objective():
     return f, model.airframe.body_mass
 
 
+@pytest.mark.slow  # compiles a run and its gradient (~15 s on 2 cores)
 def test_grad_through_the_stages_equals_the_grad_before_and_finite_differences():
     f, m0 = _final_position_objective()
     g = float(jax.jit(jax.grad(f))(m0))

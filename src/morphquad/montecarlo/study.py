@@ -14,6 +14,7 @@ import enum
 import hashlib
 import json
 import os
+import pickle
 import shutil
 import sys
 import time
@@ -332,7 +333,9 @@ def run_study(
     todo = [c for c in range(n_chunks) if c not in done]
     if max_chunks is not None:
         todo = todo[: max(int(max_chunks), 0)]
-    task = _ChunkTask(scenario, int(n_runs), size, int(seed), tuple(s.text for s in specs), layout)
+    task = _ChunkTask.of(
+        scenario, int(n_runs), size, int(seed), tuple(s.text for s in specs), layout
+    )
     writer = _StudyWriter(out, manifest, fresh)
     _run_chunks(task, todo, executor or _serial, writer, done, progress)
     writer.start()
@@ -375,6 +378,7 @@ def _study_manifest(
         "duration": scenario.duration,
         "dt": scenario.dt,
         "layout": layout,
+        "float64": _float64_on(),
         "morphquad_version": version.__version__,
     }
     manifest["study"] = _digest({k: v for k, v in manifest.items() if k != "scenario"})
@@ -470,20 +474,51 @@ def _run_chunks(
         bar.close()
 
 
+def _float64_on() -> bool:
+    """Whether JAX computes in float64 here (``jax_enable_x64``)."""
+    return bool(jax.config.read("jax_enable_x64"))
+
+
 @dataclasses.dataclass(frozen=True)
 class _ChunkTask:
-    """A picklable ``chunk index -> chunk result`` function (a Dask task)."""
+    """A picklable ``chunk index -> chunk result`` function (a Dask task).
 
-    scenario: Scenario
+    A worker process has JAX's default precision (``import morphquad`` leaves
+    ``jax_enable_x64`` alone), so the task carries the study's precision and the scenario as
+    pickled bytes: the worker turns float64 on (or leaves it off) before it unpickles the
+    scenario's arrays, and computes exactly what the submitting process would.
+    """
+
+    scenario_blob: bytes
     n_runs: int
     chunk_size: int
     seed: int
     vary: tuple[str, ...]
     layout: Layout = "auto"
+    float64: bool = True
+
+    @classmethod
+    def of(
+        cls,
+        scenario: Scenario,
+        n_runs: int,
+        chunk_size: int,
+        seed: int,
+        vary: tuple[str, ...],
+        layout: Layout,
+    ) -> _ChunkTask:
+        """The task of a study, in this process's precision."""
+        blob = pickle.dumps(scenario)
+        x64 = _float64_on()
+        return cls(blob, n_runs, chunk_size, seed, vary, layout, x64)
 
     def __call__(self, chunk_index: int) -> dict[str, Any]:
+        """Compute chunk ``chunk_index`` (runs ``[i * chunk_size, ...)``) of the study."""
+        if _float64_on() != self.float64:
+            jax.config.update("jax_enable_x64", self.float64)
+        scenario: Scenario = pickle.loads(self.scenario_blob)
         return compute_chunk(
-            self.scenario,
+            scenario,
             self.n_runs,
             chunk_index,
             self.chunk_size,
