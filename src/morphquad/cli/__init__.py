@@ -157,7 +157,7 @@ def _add_montecarlo(sub: argparse._SubParsersAction[_Parser]) -> None:
         choices=("auto", "scalar", "array"),
         default="auto",
         help="compiled layout of the batch: scalar is faster per step, slower to compile "
-        "(auto: scalar from 2e7 drone-steps)",
+        "(auto: scalar from 2e7 drone-steps on the CPU back end, array on a GPU)",
     )
 
 
