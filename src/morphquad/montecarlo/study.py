@@ -177,10 +177,6 @@ def _read_chunk(path: Path, expect: int, study: str = "") -> tuple[dict[str, Any
     return res, ""
 
 
-def _load_chunk(path: Path, expect: int, study: str = "") -> dict[str, Any] | None:
-    return _read_chunk(path, expect, study)[0]
-
-
 class StudyInterrupted(KeyboardInterrupt):
     """Ctrl-C during :func:`run_study`: the finished chunks are on disk; rerunning resumes.
 
