@@ -176,6 +176,25 @@ class SimResult:
         """True when the run completed its duration."""
         return self.status is ExitStatus.SUCCESS
 
+    def animate(self, path: str | Path | None = None, **opts: Any) -> Any:
+        """A 3-D replay of this run (:func:`morphquad.replay.animate`, docs/replay.md).
+
+        Args:
+            path: ``.html`` (one self-contained page), ``.gif`` or ``.mp4``; None: not written
+                (the returned replay shows itself in a notebook).
+            **opts: :func:`morphquad.replay.animate`'s options: ``scenario=`` (the scenario
+                that was run: its airframe and world; or ``airframe=``, ``world=``),
+                ``others=[results]`` (more runs in the same page), ``labels``, ``fps``,
+                ``layout`` ...
+
+        Returns:
+            A :class:`morphquad.replay.Replay`.
+        """
+        from .replay import animate
+
+        others = list(opts.pop("others", []))
+        return animate([self, *others] if others else self, path, **opts)
+
     def to_xarray(self) -> Any:
         """An ``xarray.Dataset`` with coordinates, units and descriptions."""
         import xarray as xr
