@@ -223,3 +223,37 @@ def test_mp4_without_ffmpeg_names_the_fix(tmp_path, monkeypatch):
     monkeypatch.setattr(shutil, "which", lambda name: None)  # as on a machine without ffmpeg
     with pytest.raises(ConfigError, match="--animate.*install ffmpeg"):
         make_result().animate(tmp_path / "a.mp4", airframe=_af(), option="--animate")
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["run", "hover"],
+        ["gap", "gap-slot"],
+        ["reproduce", "--quick"],
+        ["montecarlo", "hover", "--runs", "2"],
+    ],
+)
+def test_cli_refuses_a_bad_animation_file_before_running(argv, tmp_path, capsys):
+    from morphquad.cli import build_parser, main
+
+    args = build_parser().parse_args([*argv, "--out", str(tmp_path / "o"), "--animate", "a.html"])
+    assert args.animate == "a.html"
+    # exit 2 with the option and the fix, before anything is simulated (nothing in --out)
+    assert main([*argv, "--out", str(tmp_path / "o"), "--animate", str(tmp_path / "a.png")]) == 2
+    err = capsys.readouterr().err
+    assert "--animate" in err and ".html, .gif or .mp4" in err
+    assert not (tmp_path / "o").exists() or not any((tmp_path / "o").iterdir())
+
+
+def test_montecarlo_worst_runs_order():
+    # failed runs first, then the largest position RMSE; never-flown (invalid) runs left out
+    from types import SimpleNamespace
+
+    from morphquad.cli.montecarlo import worst_runs
+
+    ok = np.array([True, True, False, True, False])
+    invalid = np.array([False, False, False, False, True])
+    rmse = np.array([0.1, 0.3, np.nan, 0.2, np.nan])
+    study = SimpleNamespace(ok=ok, invalid=invalid, metrics={"pos_rmse": rmse})
+    assert worst_runs(study, 3) == [2, 1, 3]

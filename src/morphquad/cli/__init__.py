@@ -132,6 +132,13 @@ def _add_list_check_run(sub: argparse._SubParsersAction[_Parser]) -> None:
     r.add_argument(
         "--overwrite", action="store_true", help="replace results of an earlier run in --out"
     )
+    r.add_argument(
+        "--animate",
+        default=None,
+        metavar="FILE",
+        help="also write a 3-D replay: .html (one self-contained page, opens offline), .gif or "
+        ".mp4 (matplotlib; .mp4 needs ffmpeg); docs/replay.md",
+    )
 
 
 def _add_reproduce(sub: argparse._SubParsersAction[_Parser]) -> None:
@@ -143,6 +150,13 @@ def _add_reproduce(sub: argparse._SubParsersAction[_Parser]) -> None:
         "--quick", action="store_true", help="shorter runs (8.5 s instead of 15 s), same figures"
     )
     rp.add_argument("--overwrite", action="store_true", help="replace an earlier report in --out")
+    rp.add_argument(
+        "--animate",
+        default=None,
+        metavar="FILE",
+        help="also write the 3-D replay of the key case, paper-case3 flown with GPI-ADRC and "
+        "with PD (overlaid): .html, .gif or .mp4; docs/replay.md",
+    )
 
 
 def _add_analyze(sub: argparse._SubParsersAction[_Parser]) -> None:
@@ -174,6 +188,13 @@ def _add_gap(sub: argparse._SubParsersAction[_Parser]) -> None:
         "--overwrite", action="store_true", help="replace results of an earlier run in --out"
     )
     g.add_argument("--json", action="store_true", help="print the plan and metrics as JSON")
+    g.add_argument(
+        "--animate",
+        default=None,
+        metavar="FILE",
+        help="also write a 3-D replay: .html (one self-contained page, opens offline), .gif or "
+        ".mp4 (matplotlib; .mp4 needs ffmpeg); docs/replay.md",
+    )
 
 
 def _add_gap_study(sub: argparse._SubParsersAction[_Parser]) -> None:
@@ -276,6 +297,20 @@ def _add_montecarlo(sub: argparse._SubParsersAction[_Parser]) -> None:
         default="auto",
         help="compiled layout of the batch: scalar is faster per step, slower to compile "
         "(auto: scalar from 2e7 drone-steps on the CPU back end, array on a GPU)",
+    )
+    mc.add_argument(
+        "--animate",
+        default=None,
+        metavar="FILE",
+        help="fly the worst runs again alone (failed first, then by position RMSE) and write "
+        "their 3-D replay side by side: .html, .gif or .mp4; docs/replay.md",
+    )
+    mc.add_argument(
+        "--animate-worst",
+        type=int,
+        default=3,
+        metavar="K",
+        help="how many of the worst runs --animate shows",
     )
 
 

@@ -4,7 +4,8 @@ The command loads the scenario (its ``[plan]`` is planned through its ``[[world.
 refusal is an error, exit 2, with the planner's numbers), simulates it, prints the plan and the
 gap metrics (:func:`morphquad.planning.metrics.gap_metrics`) and writes into ``--out``:
 ``NAME.nc``, ``NAME.csv`` (as ``morphquad run``), ``NAME-gap.json`` (plan and metrics) and, with
-``--plot``, ``NAME-gap.png``/``.svg`` (:func:`morphquad.plotting_gap.plot_gap`). Exit 0 when the
+``--plot``, ``NAME-gap.png``/``.svg`` (:func:`morphquad.plotting_gap.plot_gap`); ``--animate
+FILE`` writes the run's replay (docs/replay.md). Exit 0 when the
 vehicle passed, 3 when it did not (a collision, a divergence, or the wall not crossed).
 """
 
@@ -84,7 +85,11 @@ def _load(name_or_path: str) -> tuple[Any, Any]:
 
 
 def run_gap(
-    name_or_path: str, out: str | Path | None = None, plot: bool = False, overwrite: bool = False
+    name_or_path: str,
+    out: str | Path | None = None,
+    plot: bool = False,
+    overwrite: bool = False,
+    animate: str | Path | None = None,
 ) -> dict[str, Any]:
     """Plan, simulate and judge a gap scenario; save its results (the ``gap`` command).
 
@@ -94,6 +99,9 @@ def run_gap(
         out: output folder (None: write nothing).
         plot: also write the figure ``NAME-gap.png``/``.svg``.
         overwrite: replace the files of an earlier run in ``out``.
+        animate: also write the replay of the run to this file (``.html``, ``.gif`` or
+            ``.mp4``; docs/replay.md): the vehicle, the wall and its opening, the planned and
+            flown paths.
 
     Returns:
         ``{"scenario", "plan", "metrics", "status_detail", "files", "result", "plan_object",
@@ -113,6 +121,10 @@ def run_gap(
     if plot and out is None:
         raise ConfigError("--plot", True, "an output folder for the figure", "add --out DIR")
     out_dir = check_output_dir(out) if out is not None else None
+    if animate is not None:
+        from ..replay import check_target
+
+        check_target(animate)
     sc, plan = _load(name_or_path)
     name = output_name(name_or_path, sc)
     targets = _targets(out_dir, name, plot, overwrite)
@@ -140,6 +152,8 @@ def run_gap(
             from ..plotting_gap import plot_gap
 
             files += plot_gap(result, plan, sc.world, out_dir, stem=f"{name}-gap")
+    if animate is not None:
+        files.append(result.animate(animate, scenario=sc, option="--animate").path)
     report["files"] = [str(p) for p in files]
     return {**report, "result": result, "plan_object": plan, "metrics_object": metrics}
 
@@ -169,7 +183,13 @@ def main(args: Any) -> int:
     from . import enable_compilation_cache
 
     enable_compilation_cache()
-    report = run_gap(args.scenario, args.out, bool(args.plot), bool(args.overwrite))
+    report = run_gap(
+        args.scenario,
+        args.out,
+        bool(args.plot),
+        bool(args.overwrite),
+        getattr(args, "animate", None),
+    )
     if args.json:
         public = {k: v for k, v in report.items() if not k.endswith("_object") and k != "result"}
         print(json.dumps(public, indent=2))

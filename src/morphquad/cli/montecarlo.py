@@ -1,7 +1,9 @@
 """``morphquad montecarlo``: the command-line glue over :func:`morphquad.montecarlo.run_study`.
 
 ``--workers`` / ``--scheduler`` choose a Dask executor (:func:`morphquad.distributed.dask_executor`);
-the study itself is the same call either way.
+the study itself is the same call either way. ``--animate FILE`` flies the ``--animate-worst K``
+worst runs again alone, with their full logs (:func:`worst_runs`, :func:`animate_worst`), and
+writes their replay side by side (docs/replay.md).
 """
 
 from __future__ import annotations
@@ -10,7 +12,7 @@ import sys
 from collections.abc import Mapping
 from typing import Any
 
-__all__ = ["main", "print_summary"]
+__all__ = ["animate_worst", "main", "print_summary", "worst_runs"]
 
 
 def print_summary(summ: Mapping[str, Mapping[str, float]]) -> None:
@@ -31,6 +33,49 @@ def print_summary(summ: Mapping[str, Mapping[str, float]]) -> None:
         )
 
 
+def worst_runs(result: Any, k: int) -> list[int]:
+    """The ``k`` worst simulated runs of a study: failed runs first, then by position RMSE.
+
+    The order of the study's ``worst_runs.png``; runs whose draw failed a validator
+    (INVALID_PARAMETERS) were never flown and are left out.
+
+    Args:
+        result: the study's :class:`~morphquad.montecarlo.BatchResult`.
+        k: how many.
+    """
+    import numpy as np
+
+    ok = np.asarray(result.ok)
+    rmse = np.nan_to_num(np.asarray(result.metrics["pos_rmse"], float), nan=np.inf)
+    score = np.where(ok, rmse, np.inf)
+    order = np.argsort(-score, kind="stable")
+    return [int(i) for i in order if not result.invalid[i]][:k]
+
+
+def animate_worst(result: Any, k: int, path: str) -> Any:
+    """Fly the :func:`worst_runs` again alone (full logs) and write their replay to ``path``.
+
+    Returns:
+        The written path, or None when no run was simulated.
+    """
+    from ..montecarlo import scenario_for_run
+    from ..replay import animate
+    from ..sim import simulate
+
+    picked = worst_runs(result, k)
+    if not picked:
+        return None
+    scs = [scenario_for_run(result.scenario, i, result.seed, result.vary) for i in picked]
+    runs = [simulate(sc) for sc in scs]
+    rmse = result.metrics["pos_rmse"]
+    labels = [
+        f"run {i}: {r.status.name}, pos_rmse {float(rmse[i]):.3g} m"
+        for i, r in zip(picked, runs, strict=True)
+    ]
+    layout = "side" if len(runs) <= 3 else "overlay"
+    return animate(runs, path, scenario=scs, labels=labels, layout=layout, option="--animate").path
+
+
 def main(args: Any) -> int:
     """``morphquad montecarlo`` (arguments defined in :func:`morphquad.cli.build_parser`).
 
@@ -46,6 +91,11 @@ def main(args: Any) -> int:
         print("\n".join(list_vary_paths(load_scenario(args.scenario))))
         return 0
     check_output_dir(args.out)
+    animate = getattr(args, "animate", None)
+    if animate is not None:
+        from ..replay import check_target
+
+        check_target(animate)  # before the study
     scenario = load_scenario(args.scenario)
     specs = parse_vary(list(args.vary))
     overwrite = bool(getattr(args, "overwrite", False))
@@ -80,4 +130,7 @@ def main(args: Any) -> int:
         return 130
     print_summary(result.summary())
     print(f"results in {args.out} (summary.json, metrics.csv, hist_metrics.png, worst_runs.png)")
+    if animate is not None:
+        written = animate_worst(result, int(getattr(args, "animate_worst", 3)), animate)
+        print(f"wrote {written}" if written else "no simulated run to animate")
     return 0

@@ -14,6 +14,7 @@ a z-up frame ``(x, -y, -z)`` of NED (x north, y west, z up), so up is up on the 
 from __future__ import annotations
 
 import html as _html
+import os
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -32,6 +33,7 @@ __all__ = [
     "Replay",
     "animate",
     "build_payload",
+    "check_target",
     "page",
     "payload_from_html",
     "write_html",
@@ -82,6 +84,50 @@ class Replay:
         runs = ", ".join(r["label"] for r in self.payload["runs"])
         where = f", path={str(self.path)!r}" if self.path is not None else ""
         return f"Replay({runs}; {self.payload['runs'][0]['n']} frames at {self.payload['fps']:g} fps{where})"
+
+
+def check_target(path: str | Path, option: str = "--animate") -> Path:
+    """Refuse an animation file that cannot be written, before any run (the CLI's ``--animate``).
+
+    Accepts ``.html``/``.htm`` anywhere writable, ``.gif`` where matplotlib is installed and
+    ``.mp4`` where matplotlib's ffmpeg writer and the ``ffmpeg`` program are. An existing file
+    is replaced (the option names it explicitly).
+
+    Raises:
+        ConfigError: another suffix, a missing writer, or a folder that cannot be written,
+            naming ``option`` and the fix.
+    """
+    import importlib.util
+    import shutil
+
+    from ..config.validators import check_str
+
+    path = Path(check_str(str(path), option))
+    suffix = path.suffix.lower()
+    if suffix not in (".html", ".htm", ".gif", ".mp4"):
+        raise ConfigError(
+            option, str(path), "a file ending in .html, .gif or .mp4", "e.g. --animate replay.html"
+        )
+    if suffix in (".gif", ".mp4") and importlib.util.find_spec("matplotlib") is None:
+        raise ConfigError(
+            option, str(path), f"matplotlib for {suffix}", "pip install 'morphquad[plot]', or write .html"
+        )  # fmt: skip
+    if suffix == ".mp4" and shutil.which("ffmpeg") is None:
+        raise ConfigError(
+            option, str(path), "an .mp4 writer: matplotlib's ffmpeg writer needs the ffmpeg program",
+            "install ffmpeg (e.g. apt-get install ffmpeg) or write .gif or .html instead",
+        )  # fmt: skip
+    if path.is_dir():
+        raise ConfigError(option, str(path), "a file name", "it is a folder; add a file name")
+    parent = path.parent
+    while not parent.exists() and parent.parent != parent:
+        parent = parent.parent
+    if not parent.is_dir() or not os.access(parent, os.W_OK | os.X_OK):
+        raise ConfigError(
+            option, str(path), "a file in a folder this process can write",
+            f"{parent} is not a writable folder; choose another path",
+        )  # fmt: skip
+    return path
 
 
 def _geometry(scenario: Any, airframe: Any, world: Any, n: int) -> tuple[list[Any], Any]:
