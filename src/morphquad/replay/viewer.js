@@ -241,27 +241,30 @@
       c.lineTo(q[0] - hl * Math.cos(ang + 0.4), q[1] - hl * Math.sin(ang + 0.4)); c.closePath(); c.fill();
     } });
   }
+  var WALL_ALPHA = Math.max(0.05, Math.min(1, num("walls", 0.7))); // #walls=1: opaque
   var LIGHT = [0.35, -0.25, -0.9]; // NED direction towards the light (from above)
-  function shade(base, normal) {
+  function shade(base, normal, alpha) {
     var k = 0.55 + 0.45 * Math.abs(dot(normal, LIGHT) / Math.hypot(LIGHT[0], LIGHT[1], LIGHT[2]));
-    return "rgb(" + base.map(function (x) { return Math.round(x * k); }).join(",") + ")";
+    return rgba(base.map(function (x) { return Math.round(x * k); }), alpha === undefined ? 1 : alpha);
   }
   // a box (NED): centre, axes (columns of a row-major 3x3), half sizes; faces facing the camera,
   // each cut into tiles of at most `tile` m so that depth sorting works near other objects
-  function boxItems(items, B, c, ax, h, base, tile, bias) {
+  function boxItems(items, B, c, ax, h, base, tile, bias, alpha) {
     var A = [[ax[0], ax[3], ax[6]], [ax[1], ax[4], ax[7]], [ax[2], ax[5], ax[8]]];
     for (var k = 0; k < 3; k++) for (var sgn = -1; sgn <= 1; sgn += 2) {
       var n = mul(A[k], sgn), fc = add(c, mul(n, h[k]));
       var nv = toV(n), eyeDir = sub(B.eye, toV(fc));
       if (dot(nv, eyeDir) <= 0) continue;
       var i = (k + 1) % 3, j = (k + 2) % 3, ni = Math.max(1, Math.ceil(2 * h[i] / tile)), nj = Math.max(1, Math.ceil(2 * h[j] / tile));
-      var col = shade(base, n);
+      var col = shade(base, n, alpha), edge = alpha === undefined ? col : null;
       for (var a = 0; a < ni; a++) for (var b = 0; b < nj; b++) {
         var u0 = -h[i] + 2 * h[i] * a / ni, u1 = -h[i] + 2 * h[i] * (a + 1) / ni;
         var v0 = -h[j] + 2 * h[j] * b / nj, v1 = -h[j] + 2 * h[j] * (b + 1) / nj;
         var P = function (u, v) { return add(fc, add(mul(A[i], u), mul(A[j], v))); };
-        polyItem(items, B, [P(u0, v0), P(u1, v0), P(u1, v1), P(u0, v1)], col, col, bias);
+        polyItem(items, B, [P(u0, v0), P(u1, v0), P(u1, v1), P(u0, v1)], col, edge, bias);
       }
+      var E = function (u, v) { return add(fc, add(mul(A[i], u * h[i]), mul(A[j], v * h[j]))); };
+      polyItem(items, B, [E(-1, -1), E(1, -1), E(1, 1), E(-1, 1)], null, "rgba(60,50,40,0.55)", (bias || 0) + 0.0005);
     }
   }
   function groundLines(B) {
@@ -320,7 +323,7 @@
     if (st.wind_w && arrowScale.wind_w) arrowItem(items, B, st.pos_w, mul(st.wind_w, arrowScale.wind_w), "#4263eb", [2, 3]);
   }
   function worldItems(items, B) {
-    DATA.world.boxes.forEach(function (b) { boxItems(items, B, b.center, b.axes, b.half, [178, 160, 140], 0.25, 0); });
+    DATA.world.boxes.forEach(function (b) { boxItems(items, B, b.center, b.axes, b.half, [178, 160, 140], 0.25, 0, WALL_ALPHA); });
   }
 
   var lastRotors = [];
