@@ -1,0 +1,604 @@
+"""``tune``: projected Adam in log-space with a backtracking line search, and its evaluation.
+
+The optimiser's variable is ``z = log(values)``; the bounds are a box in ``z`` and projection
+is clipping. Each iteration takes the Adam direction (Kingma and Ba, ICLR 2015), shortened
+until the candidate (1) lowers the training objective, (2) keeps every training run
+successful, and (3) meets the loop constraints of :func:`~morphquad.tuning.design.design_figures`
+(minimum disk margin over the envelope, maximum noise-to-control gain, all loops stable); the
+observer bandwidth's upper bound keeps its discretisation stable. A hand-written Adam (a dozen
+lines) rather than optax: the line search needs the step before it is taken, and the core
+install gains no dependency.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from collections.abc import Callable, Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ..config.validators import POSITIVE, check_int, check_number
+from ..errors import ConfigError
+from ..scenario import load_scenario
+from ..sim import Scenario
+from .design import DesignFigures, design_figures
+from .objective import OBJECTIVES, RunSet, build_run_set, risk, run_metrics
+from .params import TuneParam, design_scenario, parse_params
+
+__all__ = ["TuneResult", "evaluate", "objective_and_gradient", "tune"]
+
+WEIGHTS = ("saturation", "effort", "noise")
+"""Penalty weights: ``saturation`` (rad per N m of RMS torque shortfall), ``effort`` (rad per
+N m of RMS commanded torque), ``noise`` (rad per unit of the noise-to-control gain relative to
+the start design's)."""
+
+
+def _penalised(
+    runs: RunSet, params: tuple[TuneParam, ...], z: jax.Array, objective: str, w: tuple[float, ...]
+) -> tuple[jax.Array, dict[str, jax.Array]]:
+    met = run_metrics(runs, params, jnp.exp(z))
+    value = risk(met["att_err"], objective)
+    value = value + w[0] * jnp.mean(met["shortfall"]) + w[1] * jnp.mean(met["effort"])
+    return value, met
+
+
+@eqx.filter_jit
+def _reverse(
+    runs: RunSet, params: tuple[TuneParam, ...], z: jax.Array, objective: str, w: Any
+) -> Any:
+    return jax.value_and_grad(_penalised, argnums=2, has_aux=True)(runs, params, z, objective, w)
+
+
+@eqx.filter_jit
+def _forward(
+    runs: RunSet, params: tuple[TuneParam, ...], z: jax.Array, objective: str, w: Any
+) -> Any:
+    def f(zz: jax.Array) -> Any:
+        value, met = _penalised(runs, params, zz, objective, w)
+        return value, (value, met)
+
+    grad, (value, met) = jax.jacfwd(f, has_aux=True)(z)
+    return (value, met), grad
+
+
+@eqx.filter_jit
+def _metrics_at(runs: RunSet, params: tuple[TuneParam, ...], values: jax.Array) -> Any:
+    return run_metrics(runs, params, values)
+
+
+def objective_and_gradient(
+    runs: RunSet,
+    params: Sequence[TuneParam],
+    log_values: Any,
+    objective: str = "cvar95",
+    weights: Mapping[str, float] | None = None,
+    mode: str = "reverse",
+) -> tuple[float, np.ndarray, dict[str, np.ndarray]]:
+    """The simulated part of the objective and its gradient with respect to ``log(values)``.
+
+    Args:
+        runs: the training set (:func:`~morphquad.tuning.objective.build_run_set`).
+        params: the tuned parameters.
+        log_values: ``log`` of the values, shape ``(len(params),)``.
+        objective: a risk measure of :data:`~morphquad.tuning.objective.OBJECTIVES`.
+        weights: ``saturation`` and ``effort`` weights (the ``noise`` penalty is not simulated).
+        mode: ``"reverse"`` (``jax.value_and_grad`` through the whole run) or ``"forward"``
+            (``jax.jacfwd``: one tangent per parameter).
+
+    Returns:
+        ``(value, gradient, per-run metrics)``; value in rad, gradient ``(len(params),)``.
+    """
+    w = _weights(weights)
+    fn = {"reverse": _reverse, "forward": _forward}.get(mode)
+    if fn is None:
+        raise ConfigError("gradient", mode, "'reverse' or 'forward'")
+    z = jnp.asarray(log_values, float)
+    (value, met), grad = fn(runs, tuple(params), z, _objective(objective), (w[0], w[1]))
+    return float(value), np.asarray(grad, float), {k: np.asarray(v) for k, v in met.items()}
+
+
+def _objective(objective: object) -> str:
+    if objective not in OBJECTIVES:
+        raise ConfigError("objective", objective, "one of " + ", ".join(OBJECTIVES))
+    return str(objective)
+
+
+def _weights(weights: Mapping[str, float] | None) -> tuple[float, float, float]:
+    weights = dict(weights or {})
+    for k in weights:
+        if k not in WEIGHTS:
+            raise ConfigError("weights", k, "one of " + ", ".join(WEIGHTS))
+    out = []
+    for k in WEIGHTS:
+        v = weights.get(k, 0.0)
+        out.append(0.0 if v == 0 else check_number(v, f"weights[{k!r}]", POSITIVE))
+    return out[0], out[1], out[2]
+
+
+# ------------------------------------------------------------------------------ the result
+
+
+def _stats(met: Mapping[str, np.ndarray]) -> dict[str, float]:
+    att = np.asarray(met["att_err"], float)
+    k = max(1, int(np.ceil(0.05 * att.size)))
+    return {
+        "p95_att_err": float(np.percentile(att, 95)),
+        "cvar95_att_err": float(np.mean(np.sort(att)[-k:])),
+        "mean_att_err": float(np.mean(att)),
+        "max_att_err": float(np.max(att)),
+        "mean_sat_time": float(np.mean(met["sat_time"])),
+        "mean_effort": float(np.mean(met["effort"])),
+        "failures": int(np.sum(np.asarray(met["ok"]) < 0.5)),
+    }
+
+
+def evaluate(
+    runs: RunSet, params: Sequence[TuneParam], values: Sequence[float]
+) -> dict[str, float]:
+    """Statistics of a design over a run set (rad, s, N m; the same random numbers for any design).
+
+    Returns:
+        ``p95_att_err``, ``cvar95_att_err``, ``mean_att_err``, ``max_att_err`` (rad),
+        ``mean_sat_time`` (s), ``mean_effort`` (N m) and ``failures`` (runs that did not succeed).
+    """
+    met = _metrics_at(runs, tuple(params), jnp.asarray(values, float))
+    return _stats({k: np.asarray(v) for k, v in met.items()})
+
+
+@dataclasses.dataclass
+class TuneResult:
+    """What :func:`tune` found and how it was evaluated.
+
+    Attributes:
+        scenario: the tuned design (:func:`~morphquad.tuning.params.design_scenario`).
+        params: the tuned parameters (paths, bounds, start values).
+        start, tuned: the values (units of the paths).
+        objective: the risk measure; history: one dict per iteration (``iteration``,
+            ``values``, ``objective``, ``accepted``, ``step_scale``, ``disk_margin``,
+            ``noise_gain``, ``seconds``).
+        train_start, train_tuned: training objective (rad, penalties included).
+        test_start, test_tuned: held-out statistics (:func:`evaluate`) on the same runs.
+        figures_start, figures_tuned: envelope loop figures (:class:`DesignFigures`).
+        evaluations: gradient evaluations; seconds: wall time of the search.
+        source: the scenario file or name tuned (for :meth:`write_scenario`), if any.
+        train_seed, test_seed, n_train, n_test, vary: the Monte-Carlo sets.
+    """
+
+    scenario: Scenario
+    params: tuple[TuneParam, ...]
+    start: tuple[float, ...]
+    tuned: tuple[float, ...]
+    objective: str
+    history: list[dict[str, Any]]
+    train_start: float
+    train_tuned: float
+    test_start: dict[str, float]
+    test_tuned: dict[str, float]
+    figures_start: DesignFigures
+    figures_tuned: DesignFigures
+    evaluations: int
+    seconds: float
+    source: str | None
+    train_seed: int
+    test_seed: int
+    n_train: int
+    n_test: int
+    vary: dict[str, str]
+
+    @property
+    def improvement(self) -> float:
+        """Held-out p95 attitude error of the start over the tuned design's."""
+        return self.test_start["p95_att_err"] / max(self.test_tuned["p95_att_err"], 1e-300)
+
+    def as_dict(self) -> dict[str, Any]:
+        """JSON-ready."""
+        return {
+            "params": [
+                {**dataclasses.asdict(p), "unit": p.unit, "start": s, "tuned": t}
+                for p, s, t in zip(self.params, self.start, self.tuned, strict=True)
+            ],
+            "objective": self.objective,
+            "train": {
+                "start": self.train_start,
+                "tuned": self.train_tuned,
+                "runs": self.n_train,
+                "seed": self.train_seed,
+            },
+            "test": {
+                "start": self.test_start,
+                "tuned": self.test_tuned,
+                "runs": self.n_test,
+                "seed": self.test_seed,
+            },
+            "figures": {
+                "start": dataclasses.asdict(self.figures_start),
+                "tuned": dataclasses.asdict(self.figures_tuned),
+            },
+            "improvement_p95": self.improvement,
+            "evaluations": self.evaluations,
+            "seconds": self.seconds,
+            "vary": self.vary,
+            "history": self.history,
+        }
+
+    def table(self) -> str:
+        """A plain-text table: each value, and the held-out figures of start and tuned."""
+        rows = [f"{'parameter':<40} {'start':>10} {'tuned':>10}"]
+        for p, s, t in zip(self.params, self.start, self.tuned, strict=True):
+            rows.append(f"{p.path + ' (' + p.unit + ')':<40} {s:>10.4g} {t:>10.4g}")
+        a, b = self.test_start, self.test_tuned
+        for key in ("p95_att_err", "cvar95_att_err", "mean_att_err", "mean_sat_time", "failures"):
+            rows.append(f"{'held-out ' + key:<40} {a[key]:>10.4g} {b[key]:>10.4g}")
+        fs, ft = self.figures_start, self.figures_tuned
+        rows.append(f"{'min disk margin':<40} {fs.disk_margin:>10.4g} {ft.disk_margin:>10.4g}")
+        rows.append(
+            f"{'max noise-to-control (1/s^2)':<40} {fs.noise_gain:>10.4g} {ft.noise_gain:>10.4g}"
+        )
+        return "\n".join(rows)
+
+    def write_scenario(self, path: str | Path, name: str | None = None) -> Path:
+        """Write the tuned design as a scenario file (see :func:`~morphquad.tuning.write_scenario`)."""
+        from .write import write_scenario
+
+        if self.source is None:
+            raise ConfigError(
+                "source",
+                None,
+                "a tune() of a scenario file or a built-in scenario name",
+                "pass the scenario's path or name to tune() to write the design",
+            )
+        return write_scenario(self.source, self.params, self.tuned, path, name=name)
+
+
+# ------------------------------------------------------------------------------ the search
+
+
+@dataclasses.dataclass
+class _Problem:
+    """Everything one iterate's evaluation needs (internal)."""
+
+    scenario: Scenario
+    params: tuple[TuneParam, ...]
+    runs: RunSet
+    objective: str
+    weights: tuple[float, float, float]
+    mode: str
+    shapes: np.ndarray
+    min_disk_margin: float
+    max_noise_gain: float
+    noise_start: float
+    evaluations: int = 0
+
+    def figures(self, z: np.ndarray) -> DesignFigures:
+        return design_figures(self.scenario, self.params, np.exp(z), shapes=self.shapes)
+
+    def feasible(self, fig: DesignFigures) -> bool:
+        return (
+            fig.stable
+            and fig.disk_margin >= self.min_disk_margin
+            and fig.noise_gain <= self.max_noise_gain
+        )
+
+    def noise_term(self, z: np.ndarray, fig: DesignFigures) -> tuple[float, np.ndarray]:
+        """Weighted noise penalty and its central-difference gradient in ``z`` (step 1e-4)."""
+        w = self.weights[2]
+        if w == 0:
+            return 0.0, np.zeros_like(z)
+        h, grad = 1e-4, np.zeros_like(z)
+        for i in range(z.size):
+            e = np.zeros_like(z)
+            e[i] = h
+            hi, lo = self.figures(z + e).noise_gain, self.figures(z - e).noise_gain
+            grad[i] = w * (hi - lo) / (2 * h * self.noise_start)
+        return w * fig.noise_gain / self.noise_start, grad
+
+    def constraints(self, fig: DesignFigures) -> np.ndarray:
+        """The constraints as ``c <= 0``: log ratios of noise gain and disk margin to their bounds."""
+        c = []
+        if np.isfinite(self.max_noise_gain):
+            c.append(np.log(max(fig.noise_gain, 1e-300) / self.max_noise_gain))
+        if self.min_disk_margin > 0:
+            c.append(np.log(self.min_disk_margin / max(fig.disk_margin, 1e-300)))
+        return np.asarray(c, float)
+
+    def project(self, z: np.ndarray, step: np.ndarray, fig: DesignFigures) -> np.ndarray:
+        """The step nearest to ``step`` that keeps the linearised near-active constraints.
+
+        The constraints within 5 % of their bound are linearised by forward differences in
+        ``z`` (step 1e-3), and the step is projected exactly (a least-distance problem over the
+        active sets of at most two constraints) onto ``c + J s <= -1e-3``: 0.1 % inside.
+        """
+        c = self.constraints(fig)
+        if c.size == 0 or np.all(c < -0.05):
+            return step
+        h, jac = 1e-3, np.zeros((c.size, z.size))
+        for i in range(z.size):
+            e = np.zeros_like(z)
+            e[i] = h
+            jac[:, i] = (self.constraints(self.figures(z + e)) - c) / h
+        return _least_distance(step, jac, -1e-3 - c)
+
+    def evaluate(self, z: np.ndarray, fig: DesignFigures) -> tuple[float, np.ndarray, bool]:
+        """Objective, gradient (in ``z``) and whether every training run succeeded."""
+        self.evaluations += 1
+        value, grad, met = objective_and_gradient(
+            self.runs,
+            self.params,
+            z,
+            self.objective,
+            dict(zip(WEIGHTS[:2], self.weights[:2], strict=True)),
+            self.mode,
+        )
+        nv, ng = self.noise_term(z, fig)
+        ok = bool(np.all(met["ok"] > 0.5) and np.isfinite(value) and np.all(np.isfinite(grad)))
+        return value + nv, grad + ng, ok
+
+
+def _least_distance(s0: np.ndarray, jac: np.ndarray, rhs: np.ndarray) -> np.ndarray:
+    """``argmin |s - s0|`` subject to ``jac @ s <= rhs`` (a few constraints: every active set)."""
+    import itertools
+
+    best, dist = None, np.inf
+    k = rhs.size
+    for r in range(k + 1):
+        for act in itertools.combinations(range(k), r):
+            s = s0.copy()
+            if act:
+                ja = jac[list(act)]
+                try:
+                    lam = np.linalg.solve(ja @ ja.T, ja @ s0 - rhs[list(act)])
+                except np.linalg.LinAlgError:
+                    continue
+                if np.any(lam < 0):
+                    continue
+                s = s0 - ja.T @ lam
+            if np.all(jac @ s <= rhs + 1e-12) and np.linalg.norm(s - s0) < dist:
+                best, dist = s, float(np.linalg.norm(s - s0))
+    return np.zeros_like(s0) if best is None else best
+
+
+def _adam_direction(
+    state: dict[str, Any], grad: np.ndarray, lr: float, b1: float = 0.9, b2: float = 0.999
+) -> np.ndarray:
+    """One Adam step (the change of ``z``); ``state`` holds ``m``, ``v`` and ``t``."""
+    state["t"] += 1
+    state["m"] = b1 * state["m"] + (1 - b1) * grad
+    state["v"] = b2 * state["v"] + (1 - b2) * grad**2
+    mhat = state["m"] / (1 - b1 ** state["t"])
+    vhat = state["v"] / (1 - b2 ** state["t"])
+    return np.asarray(-lr * mhat / (np.sqrt(vhat) + 1e-12))
+
+
+def _search(
+    prob: _Problem,
+    z0: np.ndarray,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    iterations: int,
+    lr: float,
+    max_backtracks: int,
+    callback: Callable[[dict[str, Any]], None] | None,
+) -> tuple[np.ndarray, float, list[dict[str, Any]]]:
+    """Projected Adam with backtracking; returns the best iterate, its objective, the history."""
+    t0 = time.perf_counter()
+    z = np.clip(z0, lo, hi)
+    fig = prob.figures(z)
+    f, g, _ = prob.evaluate(z, fig)
+    adam = {"m": np.zeros_like(z), "v": np.zeros_like(z), "t": 0}
+    history = [_record(0, z, f, True, 0.0, fig, t0)]
+    for it in range(1, iterations + 1):
+        step = prob.project(z, _adam_direction(adam, g, lr), fig)
+        accepted, scale, trials = False, 1.0, []
+        for _ in range(max_backtracks + 1):
+            cand = np.clip(z + scale * step, lo, hi)
+            cfig = prob.figures(cand)
+            trial: dict[str, Any] = {"scale": scale, "feasible": prob.feasible(cfig)}
+            if trial["feasible"]:
+                cf, cg, ok = prob.evaluate(cand, cfig)
+                trial.update(objective=cf, runs_ok=ok)
+                if ok and cf < f:
+                    z, f, g, fig, accepted = cand, cf, cg, cfig, True
+            trials.append(trial)
+            if accepted:
+                break
+            scale *= 0.5
+        if not accepted:
+            lr *= 0.5  # no decrease along the direction: a shorter Adam step next time
+        history.append(_record(it, z, f, accepted, scale if accepted else 0.0, fig, t0))
+        history[-1]["trials"] = trials
+        if callback is not None:
+            callback(history[-1])
+    return z, f, history
+
+
+def _record(
+    it: int, z: np.ndarray, f: float, accepted: bool, scale: float, fig: DesignFigures, t0: float
+) -> dict[str, Any]:
+    return {
+        "iteration": it,
+        "values": np.exp(z).tolist(),
+        "objective": float(f),
+        "accepted": accepted,
+        "step_scale": scale,
+        "disk_margin": fig.disk_margin,
+        "noise_gain": fig.noise_gain,
+        "seconds": time.perf_counter() - t0,
+    }
+
+
+def _limit(value: float | str | None, start: float, name: str, kind: str) -> float:
+    if value == "start":
+        return start
+    if value is None:
+        return 0.0 if kind == "min" else float("inf")
+    return check_number(value, name, POSITIVE)
+
+
+def tune(
+    scenario: Scenario | str | Path,
+    params: Sequence[str] | str,
+    *,
+    train: int = 16,
+    test: int = 32,
+    objective: str = "cvar95",
+    vary: Mapping[str, str] | Sequence[str] | None = None,
+    iterations: int = 30,
+    learning_rate: float = 0.1,
+    weights: Mapping[str, float] | None = None,
+    bounds: dict[str, tuple[float, float]] | None = None,
+    min_disk_margin: float | str | None = "start",
+    max_noise_gain: float | str | None = "start",
+    n_shapes: int = 11,
+    train_seed: int = 1,
+    test_seed: int = 2,
+    gradient: str = "reverse",
+    max_backtracks: int = 4,
+    callback: Callable[[dict[str, Any]], None] | None = None,
+) -> TuneResult:
+    """Tune controller gains and observer bandwidths through the batched simulator.
+
+    Args:
+        scenario: the start design: a :class:`~morphquad.sim.Scenario`, a scenario file or a
+            built-in name (a file or name can be written back: :meth:`TuneResult.write_scenario`).
+        params: tunable paths (:mod:`morphquad.tuning.params`), e.g. ``["controller.kp",
+            "controller.kd", "controller.observer.bandwidth"]``.
+        train: runs of the training set.
+        test: runs of the held-out set.
+        objective: ``"p95"``, ``"cvar95"`` or ``"mean"`` of the per-run RMS attitude error.
+        vary: Monte-Carlo distributions (as ``simulate_batch``'s); None: only the sensor noise
+            differs between runs.
+        iterations: Adam iterations (each one gradient evaluation, more when it backtracks).
+        learning_rate: Adam's step in ``log(value)`` (0.1: about 10 % per iteration).
+        weights: penalty weights (:data:`WEIGHTS`), default none.
+        bounds: path -> ``(lower, upper)``; default a factor 10 around the start.
+        min_disk_margin: least disk margin over the envelope's shapes and axes; ``"start"``
+            (default): no lower than the start design's; None: unconstrained.
+        max_noise_gain: largest noise-to-control gain (1/s^2); ``"start"`` (default): no
+            higher than the start design's; None: unconstrained.
+        n_shapes: shapes along the morph schedule for the constraints (the reported figures
+            use 91).
+        train_seed: study seed of the training set.
+        test_seed: study seed of the held-out set (must differ from ``train_seed``).
+        gradient: ``"reverse"`` or ``"forward"`` mode.
+        max_backtracks: halvings of a step before the iteration gives up (and halves the rate).
+        callback: called with each iteration's record.
+
+    Returns:
+        The :class:`TuneResult`.
+
+    Raises:
+        ConfigError: a bad path, bound, objective, weight, seed or count, naming it.
+    """
+    source = None if isinstance(scenario, Scenario) else str(scenario)
+    sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
+    ps = parse_params(sc, params, bounds)
+    obj, w, lr = _check_options(
+        objective, weights, iterations, train_seed, test_seed, n_shapes, learning_rate, gradient
+    )
+    t0 = time.perf_counter()
+    runs = build_run_set(sc, check_int(train, "train", 1), train_seed, vary)
+    shapes = _shapes(sc, n_shapes)
+    z0 = np.log([p.start for p in ps])
+    fig0 = design_figures(sc, ps, np.exp(z0), shapes=shapes)
+    prob = _Problem(
+        sc,
+        ps,
+        runs,
+        obj,
+        w,
+        gradient,
+        shapes,
+        _limit(min_disk_margin, fig0.disk_margin, "min_disk_margin", "min") - 1e-9,
+        _limit(max_noise_gain, fig0.noise_gain, "max_noise_gain", "max") * (1 + 1e-9),
+        fig0.noise_gain if np.isfinite(fig0.noise_gain) and fig0.noise_gain > 0 else 1.0,
+    )
+    lo, hi = np.log([p.lower for p in ps]), np.log([p.upper for p in ps])
+    z, f, history = _search(prob, z0, lo, hi, iterations, lr, max_backtracks, callback)
+    seconds = time.perf_counter() - t0
+    return _finish(sc, source, ps, obj, z0, z, history, prob, seconds, test, test_seed, vary)
+
+
+def _check_options(
+    objective: object,
+    weights: Mapping[str, float] | None,
+    iterations: object,
+    train_seed: object,
+    test_seed: object,
+    n_shapes: object,
+    learning_rate: object,
+    gradient: object,
+) -> tuple[str, tuple[float, float, float], float]:
+    """Check :func:`tune`'s options (ConfigError naming the option); the objective, weights, rate."""
+    obj = _objective(objective)
+    w = _weights(weights)
+    check_int(iterations, "iterations", 0)
+    check_int(train_seed, "train_seed", 0)
+    check_int(test_seed, "test_seed", 0)
+    check_int(n_shapes, "n_shapes", 1)
+    lr = check_number(learning_rate, "learning_rate", POSITIVE)
+    if gradient not in ("reverse", "forward"):
+        raise ConfigError("gradient", gradient, "'reverse' or 'forward'")
+    if train_seed == test_seed:
+        raise ConfigError(
+            "test_seed",
+            test_seed,
+            f"a seed other than train_seed ({train_seed})",
+            "the held-out set must be drawn with other seeds",
+        )
+    return obj, w, lr
+
+
+def _shapes(sc: Scenario, n: int) -> np.ndarray:
+    from ..analysis import envelope_shapes
+
+    return envelope_shapes(sc, n)
+
+
+def _finish(
+    sc: Scenario,
+    source: str | None,
+    ps: tuple[TuneParam, ...],
+    obj: str,
+    z0: np.ndarray,
+    z: np.ndarray,
+    history: list[dict[str, Any]],
+    prob: _Problem,
+    seconds: float,
+    test: int,
+    test_seed: int,
+    vary: Any,
+) -> TuneResult:
+    """Evaluate start and tuned designs on the held-out set and the full envelope."""
+    from ..montecarlo import parse_vary
+
+    held = build_run_set(sc, check_int(test, "test", 1), test_seed, vary)
+    start, tuned = np.exp(z0), np.exp(z)
+    full = _shapes(sc, 91)
+    return TuneResult(
+        scenario=design_scenario(sc, ps, tuned),
+        params=ps,
+        start=tuple(float(x) for x in start),
+        tuned=tuple(float(x) for x in tuned),
+        objective=obj,
+        history=history,
+        train_start=float(history[0]["objective"]),
+        train_tuned=float(history[-1]["objective"]),
+        test_start=evaluate(held, ps, start),
+        test_tuned=evaluate(held, ps, tuned),
+        figures_start=design_figures(sc, ps, start, shapes=full),
+        figures_tuned=design_figures(sc, ps, tuned, shapes=full),
+        evaluations=prob.evaluations,
+        seconds=seconds,
+        source=source,
+        train_seed=prob.runs.seed,
+        test_seed=int(test_seed),
+        n_train=prob.runs.n_runs,
+        n_test=held.n_runs,
+        vary={s.path: s.dist for s in parse_vary(vary)},
+    )
