@@ -481,8 +481,7 @@ def tune(
             (default): no lower than the start design's; None: unconstrained.
         max_noise_gain: largest noise-to-control gain (1/s^2); ``"start"`` (default): no
             higher than the start design's; None: unconstrained.
-        n_shapes: shapes along the morph schedule for the constraints (the reported figures
-            use 91).
+        n_shapes: shapes along the morph schedule for the constraints (reports use 91).
         train_seed: study seed of the training set.
         test_seed: study seed of the held-out set (must differ from ``train_seed``).
         gradient: ``"reverse"`` or ``"forward"`` mode.
@@ -506,18 +505,10 @@ def tune(
     shapes = _shapes(sc, n_shapes)
     z0 = np.log([p.start for p in ps])
     fig0 = design_figures(sc, ps, np.exp(z0), shapes=shapes)
-    prob = _Problem(
-        sc,
-        ps,
-        runs,
-        obj,
-        w,
-        gradient,
-        shapes,
-        _limit(min_disk_margin, fig0.disk_margin, "min_disk_margin", "min") - 1e-9,
-        _limit(max_noise_gain, fig0.noise_gain, "max_noise_gain", "max") * (1 + 1e-9),
-        fig0.noise_gain if np.isfinite(fig0.noise_gain) and fig0.noise_gain > 0 else 1.0,
-    )
+    dm_min = _limit(min_disk_margin, fig0.disk_margin, "min_disk_margin", "min") - 1e-9
+    noise_max = _limit(max_noise_gain, fig0.noise_gain, "max_noise_gain", "max") * (1 + 1e-9)
+    noise0 = fig0.noise_gain if np.isfinite(fig0.noise_gain) and fig0.noise_gain > 0 else 1.0
+    prob = _Problem(sc, ps, runs, obj, w, gradient, shapes, dm_min, noise_max, noise0)
     lo, hi = np.log([p.lower for p in ps]), np.log([p.upper for p in ps])
     z, f, history = _search(prob, z0, lo, hi, iterations, lr, max_backtracks, callback)
     seconds = time.perf_counter() - t0
