@@ -32,7 +32,14 @@ from .memory import check_log_memory
 from .model import SimModel, build_model
 from .stages import DEFAULT_STAGES, ControlState, Stages
 
-__all__ = ["AbstractAccumulator", "run_model", "simulate"]
+__all__ = [
+    "AbstractAccumulator",
+    "SampleCarry",
+    "initial_carry",
+    "run_model",
+    "sample_step",
+    "simulate",
+]
 
 _SUCCESS = ExitStatus.SUCCESS.code
 
@@ -92,18 +99,21 @@ def _start(model: SimModel, k_noise: Array, stages: Stages) -> _Carry:
 def _sample(
     stages: Stages,
     model: SimModel,
-    wind_w: Array | None,
+    wind_k: Array | None,
     k_noise: Array,
     carry: _Carry,
     k: Array,
 ) -> tuple[_Carry, SimLog, Array]:
-    """One control sample ``k``: the stages in order, the log, the run's status."""
+    """One control sample ``k``: the stages in order, the log, the run's status.
+
+    ``wind_k`` is the wind at ``t_k`` (m/s, NED, (3,)), None for no wind.
+    """
     t = k * model.dt
     s = carry.plant
     meas = stages.measure(model, s, _noise_key(model, k_noise, k + 1))
     arm_rate = stages.actuate_servos(model, s, t)
     cs, cmd = stages.control(model, carry.control, meas, t)
-    env = stages.environment(model, s, t, None if wind_w is None else wind_w[k])
+    env = stages.environment(model, s, t, wind_k)
     inp = PlantInput(cmd.rotor_command, arm_rate, env.force_w, env.torque_b, env.channel_accel)
     tr = stages.truth(model, s, inp, cmd.out.b)
     clr = None
@@ -133,6 +143,49 @@ def _sample(
     )
     new_carry = _Carry(keep(new, s), control, status, step_end)
     return new_carry, record(model, s, cmd, tr, env, cs, clr), alive
+
+
+SampleCarry = _Carry
+"""What :func:`run_model` carries from one sample to the next (plant state, control state,
+:class:`~morphquad.errors.ExitStatus` code, end sample): the state of a step-wise driver."""
+
+
+def initial_carry(model: SimModel, key: Array, stages: Stages = DEFAULT_STAGES) -> SampleCarry:
+    """The carry of :func:`run_model` at ``t = 0`` (for step-wise drivers such as ``morphquad.envs``).
+
+    Rotors at hover speed, the arms at ``model.morph(0)``, the controller started from the first
+    measurement. ``key`` is the sensor-noise key (:func:`run_model` passes the second half of
+    its split key); it is not used by a model without noise.
+    """
+    return _start(model, key, stages)
+
+
+def sample_step(
+    model: SimModel,
+    carry: SampleCarry,
+    k: Array,
+    key: Array,
+    wind_w: Array | None = None,
+    stages: Stages = DEFAULT_STAGES,
+) -> tuple[SampleCarry, SimLog, Array]:
+    """One control sample ``k`` of :func:`run_model`, exactly as its time loop runs it.
+
+    Args:
+        model: the :class:`SimModel` (a step-wise driver may change its slots between samples,
+            e.g. the reference or the morph schedule).
+        carry: the carry after sample ``k - 1`` (:func:`initial_carry` for ``k = 0``).
+        k: the sample index (integer scalar); the sample covers ``[k dt, (k + 1) dt)``.
+        key: the sensor-noise key (as for :func:`initial_carry`).
+        wind_w: the wind at ``t_k = k dt`` (m/s, NED, (3,); :func:`run_model` takes row
+            ``k`` of :func:`~morphquad.disturbances.wind_series`), or None for no wind (no
+            drag either).
+        stages: the pipeline of one sample.
+
+    Returns:
+        ``(carry, log, alive)``: the new carry, the sample's :class:`SimLog` and whether the
+        run was still going at the start of the sample.
+    """
+    return _sample(stages, model, wind_w, key, carry, k)
 
 
 def run_model(
@@ -169,7 +222,7 @@ def run_model(
     steps = jnp.arange(model.n_steps)
 
     def sample(carry: _Carry, k: Array) -> tuple[_Carry, SimLog, Array]:
-        return _sample(stages, model, wind_w, k_noise, carry, k)
+        return _sample(stages, model, None if wind_w is None else wind_w[k], k_noise, carry, k)
 
     if isinstance(reducer, AbstractAccumulator):
         acc = reducer
