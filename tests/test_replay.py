@@ -257,3 +257,26 @@ def test_montecarlo_worst_runs_order():
     rmse = np.array([0.1, 0.3, np.nan, 0.2, np.nan])
     study = SimpleNamespace(ok=ok, invalid=invalid, metrics={"pos_rmse": rmse})
     assert worst_runs(study, 3) == [2, 1, 3]
+
+
+# compile-heavy (the README's test command stays under 5 min)
+@pytest.mark.slow
+def test_gap_command_animates_the_run_with_its_wall(tmp_path):
+    from morphquad.cli import main
+    from morphquad.results import load_result
+
+    out, page = tmp_path / "out", tmp_path / "gap.html"
+    assert main(["gap", "gap-slot", "--out", str(out), "--animate", str(page)]) == 0
+    p = payload_from_html(page)
+    res = load_result(out / "gap-slot.nc")
+    run = p["runs"][0]
+    # the wall's two pieces around the 300 mm slot 3 m north (src/morphquad/scenarios/gap-slot.toml)
+    assert [b["label"] for b in p["world"]["boxes"]] == ["wall[0].left", "wall[0].right"]
+    assert p["world"]["boxes"][0]["center"][0] == pytest.approx(3.0)
+    # 30 frames/s of a 500 Hz log: every third frame is sample 50 m (0.1 s), exactly
+    kept = np.arange(0, run["n"], 3)
+    for name, dim in (("pos_w", 3), ("arm_angle", 4), ("pos_ref", 3)):
+        np.testing.assert_allclose(
+            _rows(run, name, dim)[kept], res[name][kept * 50 // 3], rtol=0, atol=_half_unit(name)
+        )
+    assert "clearance_min" in run  # the world's clearance is logged and plotted

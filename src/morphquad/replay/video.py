@@ -158,7 +158,7 @@ def _draw(ax: Any, payload: dict[str, Any], i: int, cam: Camera, follow: bool) -
         elif kind == "cog":
             ax.plot(pts[:, 0], pts[:, 1], "o", color=col, ms=5, mec="w")
         else:
-            alpha = 0.5 if kind == "disc" else 0.9
+            alpha = 0.5 if kind == "disc" else 0.6
             ax.fill(pts[:, 0], pts[:, 1], color=col, alpha=alpha, ec=col, lw=1)
     t = run0["t"][j0]
     ax.text(8, cam.height - 10, f"t = {t:.2f} s", fontsize=9)

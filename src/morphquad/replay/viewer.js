@@ -372,6 +372,7 @@
     if (i === 3) return hasClearance() ? "clearance to the world (mm)" : "rotor speeds (rad/s)";
     return PLOTS[i].title;
   }
+  function label(v) { var a = Math.abs(v); return a !== 0 && (a >= 1e4 || a < 1e-2) ? v.toExponential(1) : String(+v.toPrecision(3)); }
   var plotCanvases = [];
   function drawPlots() {
     if (!ui) return;
@@ -386,11 +387,11 @@
         for (var j = k; j < a.length; j += d) if (a[j] !== null) { lo = Math.min(lo, a[j] * sc); hi = Math.max(hi, a[j] * sc); }
       });
       if (!isFinite(lo)) return;
-      if (hi - lo < 1e-9) { hi += 0.5; lo -= 0.5; }
+      if (hi - lo < 1e-9 * Math.max(1, Math.abs(hi))) { var pad = Math.max(0.5, 0.05 * Math.abs(hi)); hi += pad; lo -= pad; }
       var X = function (t) { return L + (W - L - Rr) * (t - T_START) / Math.max(T_END - T_START, 1e-9); };
       var Y = function (v) { return Tp + (Hh - Tp - Bt) * (1 - (v - lo) / (hi - lo)); };
       c.strokeStyle = "#ccc"; c.strokeRect(L, Tp, W - L - Rr, Hh - Tp - Bt);
-      c.fillStyle = "#555"; c.fillText(hi.toPrecision(3), 2, Tp + 8); c.fillText(lo.toPrecision(3), 2, Hh - Bt);
+      c.fillStyle = "#555"; c.fillText(label(hi), 2, Tp + 8); c.fillText(label(lo), 2, Hh - Bt);
       c.fillText(T_START.toFixed(1) + " s", L, Hh - 4); c.fillText(T_END.toFixed(1) + " s", W - Rr - 34, Hh - 4);
       all.forEach(function (e) {
         var run = e[0], ri = e[1], a = e[2][0], d = e[2][1], k = e[2][2], sc = e[2][3];
