@@ -39,6 +39,7 @@ _COMMANDS = {
     "gap": "gap",
     "analyze": "analyze",
     "gap-study": "gap_study",
+    "tune": "tune",
 }
 """The module of this package that runs each command (its ``main(args) -> int``)."""
 
@@ -73,6 +74,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_gap(sub)
     _add_analyze(sub)
     _add_gap_study(sub)
+    _add_tune(sub)
     return p
 
 
@@ -162,6 +164,13 @@ def _add_reproduce(sub: argparse._SubParsersAction[_Parser]) -> None:
 def _add_analyze(sub: argparse._SubParsersAction[_Parser]) -> None:
     """The ``analyze`` subcommand (cli/analyze.py)."""
     from .analyze import add_parser
+
+    add_parser(sub)
+
+
+def _add_tune(sub: argparse._SubParsersAction[_Parser]) -> None:
+    """The ``tune`` subcommand (cli/tune.py)."""
+    from .tune import add_parser
 
     add_parser(sub)
 
