@@ -30,7 +30,7 @@ from test_replay import make_result
 CHROMIUM = os.environ.get("MORPHQUAD_CHROMIUM") or shutil.which("chromium")
 pytestmark = [
     pytest.mark.browser,
-    # four Chromium starts of ~3 s each (the README's test command stays under 5 min)
+    # five Chromium starts of ~3-4 s each (the README's test command stays under 5 min)
     pytest.mark.slow,
     pytest.mark.skipif(
         CHROMIUM is None,
@@ -177,3 +177,18 @@ def test_screenshot_of_the_h_shape_shows_the_rotors_where_the_log_says(
         # folded as logged (H), not drawn at a default shape
         xx, yy = (int(round(v)) for v in x_shape[i])
         assert np.abs(img[yy, xx] - want).max() > 30
+
+
+def test_two_runs_side_by_side_with_a_wall(tmp_path, airframe):
+    from morphquad.world import Wall, World
+
+    world = World(walls=[Wall(center_ned=(0.6, 0.0, -1.0), width=0.5, kind="vertical_slot")])
+    path = tmp_path / "two.html"
+    runs = [make_result(), make_result(h_shape=True)]
+    animate(runs, path, airframe=airframe, world=world, layout="side", labels=["A", "B"])
+    status, log, img = open_page(_url(path, t=1.5, paused=1), tmp_path / "two.png")
+    assert status["errors"] == [] and "Uncaught" not in log
+    x0, _, w, _ = status["canvas"]
+    # side by side: each run's rotors in its own half of the view
+    assert all(x0 <= x < x0 + w / 2 for x, _ in status["rotors"][0])
+    assert all(x0 + w / 2 <= x < x0 + w for x, _ in status["rotors"][1])
