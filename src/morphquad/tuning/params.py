@@ -255,10 +255,6 @@ def observer_leaves(obs: GPIObserver, bandwidth: jax.Array) -> GPIObserver:
 # ----------------------------------------------------------------------- model and scenario
 
 
-def _channels(model_or_ctrl: Any, loop: str) -> tuple[Any, ...]:
-    return tuple(getattr(model_or_ctrl, loop))
-
-
 def apply_params(model: SimModel, params: Sequence[TuneParam], values: jax.Array) -> SimModel:
     """The model with the tuned values set (traceable in ``values``).
 
@@ -322,26 +318,33 @@ def design_scenario(
     if _per_axis(params):
         from ..sim import build_model
 
-        base = scenario.replace(controller=ctrl)
-        model = build_model(base)
-        tuned = apply_params(model, params, jnp.asarray(vals))
+        model = build_model(scenario.replace(controller=ctrl))
+        loops = {
+            "attitude": list(model.controller.attitude),
+            "position": list(model.controller.position),
+        }
+        for p, v in zip(params, vals, strict=True):
+            for a in p.axes:
+                loops[p.loop][a] = _with_value(loops[p.loop][a], p.quantity, v)
         for loop in ("attitude", "position"):
             if any(p.loop == loop and len(p.axes) != 3 for p in params):
-                chans = tuple(_concrete(ch) for ch in _channels(tuned.controller, loop))
-                ctrl = dataclasses.replace(ctrl, **{loop: chans})  # type: ignore[arg-type]
+                ctrl = dataclasses.replace(ctrl, **{loop: tuple(loops[loop])})  # type: ignore[arg-type]
     return scenario.replace(controller=ctrl)
 
 
-def _concrete(ch: Any) -> Any:
-    """A channel with plain float gains and a freshly designed observer (checked for stability)."""
+def _with_value(ch: Any, quantity: str, value: float) -> Any:
+    """A channel with one gain, or its observer's bandwidth (designed again), set to ``value``."""
+    kp, kd = float(ch.kp), float(ch.kd)
     if isinstance(ch, PDChannel):
-        return PDChannel(float(ch.kp), float(ch.kd), angle=ch.angle)
-    if isinstance(ch, ADRCChannel):
-        obs = ch.observer
-        if isinstance(obs, GPIObserver):
-            w = float(np.asarray(obs.gains)[-1]) ** (1.0 / (obs.extended_states + 2))
-            obs = obs.with_bandwidth(w)
-        return ADRCChannel(
-            obs, float(ch.kp), float(ch.kd), rate_source=ch.rate_source, angle=ch.angle
-        )
-    return ch  # pragma: no cover - only built-in channels are tuned
+        kp, kd = (value, kd) if quantity == "kp" else (kp, value)
+        return PDChannel(kp, kd, angle=ch.angle)
+    if not isinstance(ch, ADRCChannel):  # pragma: no cover - only built-in channels are tuned
+        raise ConfigError("params", quantity, "a PD or ADRC channel")
+    obs = ch.observer
+    if quantity == "bandwidth" and isinstance(obs, GPIObserver):
+        obs = obs.with_bandwidth(value)
+    elif quantity == "kp":
+        kp = value
+    elif quantity == "kd":
+        kd = value
+    return ADRCChannel(obs, kp, kd, rate_source=ch.rate_source, angle=ch.angle)
