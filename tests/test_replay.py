@@ -280,3 +280,29 @@ def test_gap_command_animates_the_run_with_its_wall(tmp_path):
             _rows(run, name, dim)[kept], res[name][kept * 50 // 3], rtol=0, atol=_half_unit(name)
         )
     assert "clearance_min" in run  # the world's clearance is logged and plotted
+
+
+# compile-heavy (the README's test command stays under 5 min)
+@pytest.mark.slow
+def test_montecarlo_command_animates_its_worst_runs(tmp_path):
+    from importlib import resources
+
+    import pandas as pd
+
+    from morphquad.cli import main
+
+    text = (resources.files("morphquad") / "scenarios" / "paper-external.toml").read_text()
+    src = tmp_path / "ext.toml"
+    src.write_text(text.replace("duration = 12.0", "duration = 0.3"))  # a short run: cheap
+    out, page = tmp_path / "mc", tmp_path / "worst.html"
+    argv = ["montecarlo", str(src), "--runs", "4", "--out", str(out), "--no-progress"]
+    vary = ["--vary", "airframe.body_mass=scale_normal:0.1"]
+    assert main([*argv, *vary, "--animate", str(page), "--animate-worst", "2"]) == 0
+    # the expected pick from the study's own table: failed first, then the largest pos_rmse
+    table = pd.read_csv(out / "metrics.csv", index_col="run")
+    table["failed"] = table["status"] != "SUCCESS"
+    picked = list(table.sort_values(["failed", "pos_rmse"], ascending=False).index[:2])
+    p = payload_from_html(page)
+    assert [r["label"].split(":")[0] for r in p["runs"]] == [f"run {i}" for i in picked]
+    # 300 samples at 1 kHz (the last at 0.299 s): frames k / 30 s for k = 0..8
+    assert p["layout"] == "side" and all(r["n"] == 9 for r in p["runs"])
