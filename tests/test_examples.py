@@ -65,3 +65,13 @@ def test_user_observer_runs_in_a_scalarised_batch():
     single = simulate(scenario_for_run(sc, 1, 1, vary))
     np.testing.assert_allclose(res.logs["est_f"][1], single["est_f"], rtol=1e-9, atol=1e-12)
     np.testing.assert_allclose(res.logs["pos_w"][1], single["pos_w"], rtol=1e-9, atol=1e-12)
+
+
+@pytest.mark.slow  # compile-heavy (the README's test command stays under 5 min)
+def test_tune_own_vehicle_quick(tmp_path, capsys):
+    out = _load("tune_own_vehicle").main(quick=True, out=tmp_path)
+    text = capsys.readouterr().out
+    # the steps the example claims: analysis before and after, the table, the file read back
+    assert "start design: least disk margin" in text and "tuned design:" in text
+    assert (tmp_path / "my-vehicle-hover-tuned.toml").is_file()
+    assert out["kp"] > 0 and np.isfinite(out["p95_tuned"])

@@ -1,0 +1,286 @@
+"""Gain-tuning benchmark (not a test): writes benchmarks/results_tune.json and results_tune.md.
+
+Run:  python benchmarks/bench_tune.py [--iterations K] [--train N] [--test M] [--quick]
+
+Case (issue 13's target): the paper's case 2 (pitch disturbance 8 sin(2t) rad/s^2, position
+hold, X -> H morph over 1 s) on the ``lagged`` airframe (30 ms rotor lag) with sensor noise
+(``benchmarks/tune-case2-lagged.toml``: 3 s at 1 kHz, the morph at 1-2 s instead of 7-8 s so
+that the search fits in minutes), and a Monte-Carlo set over body mass (x0.8-1.2), body inertia
+(x0.8-1.2), rotor lag (20-40 ms) and the disturbance phase (0-2 pi). Tuned: ``controller.kp``,
+``controller.kd`` and ``controller.observer.bandwidth`` (all axes), bounds a factor 10 around
+the paper's 100, 20, 50 (the bandwidth at most 500 rad/s). Objective: CVaR95 of the per-run RMS
+attitude error over the training set; constraints: minimum disk margin over the envelope (11
+shapes, 3 axes) and maximum noise-to-control gain no worse than the paper's gains.
+
+Searches, all on the same training runs (same draws, same noise):
+
+1. ``tune`` (projected Adam in log-space, backtracking);
+2. CMA-ES (``cma`` package, ``pip install cma``; else scipy's differential evolution) in the same
+   log-box, infeasible designs scored as 10x the start's objective;
+3. random search (log-uniform in the box, the same feasibility rule);
+
+the derivative-free searches get the same simulation budget as ``tune``: its gradient
+evaluations times the measured cost of one gradient over one forward evaluation. Every best
+design is then evaluated on the held-out set (other seed), beside the paper's gains on the
+same runs, with its loop figures over 91 shapes.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import time
+import warnings
+from pathlib import Path
+from typing import Any
+
+import jax
+import numpy as np
+
+HERE = Path(__file__).parent
+SCENARIO = HERE / "tune-case2-lagged.toml"
+PARAMS = ["controller.kp", "controller.kd", "controller.observer.bandwidth"]
+VARY = {
+    "airframe.body_mass": "scale_uniform:0.8,1.2",
+    "airframe.body_inertia": "scale_uniform:0.8,1.2",
+    "airframe.rotor_time_constant": "uniform:0.02,0.04",
+    "disturbance.pitch.phase": "uniform:0,6.283185307179586",
+}
+
+
+def _forward_cost(runs: Any, ps: Any, z: np.ndarray) -> tuple[float, float]:
+    """Seconds of one forward evaluation and one reverse-mode gradient (compiled, best of 2)."""
+    from morphquad.tuning import evaluate, objective_and_gradient
+
+    evaluate(runs, ps, np.exp(z))
+    objective_and_gradient(runs, ps, z)
+    fwd, grad = [], []
+    for _ in range(2):
+        t0 = time.perf_counter()
+        evaluate(runs, ps, np.exp(z))
+        fwd.append(time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        objective_and_gradient(runs, ps, z)
+        grad.append(time.perf_counter() - t0)
+    return min(fwd), min(grad)
+
+
+class _Scored:
+    """Training objective of a design for the derivative-free searches (counts evaluations)."""
+
+    def __init__(self, sc: Any, ps: Any, runs: Any, limits: tuple[float, float], bad: float):
+        from morphquad.analysis import envelope_shapes
+
+        self.sc, self.ps, self.runs, self.limits, self.bad = sc, ps, runs, limits, bad
+        self.shapes = envelope_shapes(sc, 11)
+        self.n, self.best, self.best_z = 0, np.inf, None
+
+    def __call__(self, z: Any) -> float:
+        from morphquad.tuning import design_figures, evaluate
+
+        z = np.asarray(z, float)
+        fig = design_figures(self.sc, self.ps, np.exp(z), shapes=self.shapes)
+        ok = fig.stable and fig.disk_margin >= self.limits[0] and fig.noise_gain <= self.limits[1]
+        value = self.bad
+        if ok:
+            self.n += 1
+            st = evaluate(self.runs, self.ps, np.exp(z))
+            if st["failures"] == 0:
+                value = st["cvar95_att_err"]
+        if value < min(self.best, self.bad):  # only feasible designs whose runs all succeed
+            self.best, self.best_z = value, z.copy()
+        return float(value)
+
+
+def _cma(score: _Scored, z0: np.ndarray, lo: np.ndarray, hi: np.ndarray, budget: int) -> str:
+    try:
+        import cma
+    except ImportError:
+        from scipy.optimize import differential_evolution
+
+        pop = 5
+        differential_evolution(
+            lambda z: score(z) if score.n < budget else score.bad,
+            list(zip(lo, hi, strict=True)),
+            popsize=pop,
+            maxiter=max(1, budget // (pop * len(z0))),
+            seed=1,
+            polish=False,
+            x0=z0,
+        )
+        return "scipy differential_evolution"
+    es = cma.CMAEvolutionStrategy(
+        z0.tolist(), 0.5, {"bounds": [lo.tolist(), hi.tolist()], "seed": 1, "verbose": -9}
+    )
+    while score.n < budget and not es.stop():
+        xs = es.ask()
+        es.tell(xs, [score(x) if score.n < budget else score.bad for x in xs])
+    return f"CMA-ES (cma {cma.__version__}, sigma0 0.5 in log-space)"
+
+
+def _random(score: _Scored, lo: np.ndarray, hi: np.ndarray, budget: int) -> None:
+    rng = np.random.default_rng(3)
+    tries = 0
+    while score.n < budget and tries < 50 * budget:
+        score(rng.uniform(lo, hi))
+        tries += 1
+
+
+def _row(
+    name: str, held: dict[str, float], fig: Any, values: Any, start: dict[str, float]
+) -> dict[str, Any]:
+    return {
+        "design": name,
+        "values": [float(v) for v in values],
+        "held_out": held,
+        "p95_ratio_start_over_design": start["p95_att_err"] / held["p95_att_err"],
+        "disk_margin": fig.disk_margin,
+        "noise_gain": fig.noise_gain,
+    }
+
+
+def main() -> None:
+    """Run the three searches and write the results."""
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--iterations", type=int, default=30)
+    ap.add_argument("--train", type=int, default=8)
+    ap.add_argument("--test", type=int, default=32)
+    ap.add_argument("--quick", action="store_true", help="2 iterations, 2+2 runs (a smoke test)")
+    args = ap.parse_args()
+    if args.quick:
+        args.iterations, args.train, args.test = 2, 2, 2
+    jax.config.update("jax_enable_x64", True)
+    warnings.simplefilter("ignore")  # the lagged preset's propeller-overlap warning
+    import morphquad as mq
+    from morphquad.analysis import envelope_shapes
+    from morphquad.tuning import build_run_set, design_figures, evaluate, tune
+
+    load = os.getloadavg()
+    t_all = time.perf_counter()
+    res = tune(
+        SCENARIO,
+        PARAMS,
+        train=args.train,
+        test=args.test,
+        vary=VARY,
+        iterations=args.iterations,
+        objective="cvar95",
+    )
+    sc = mq.load_scenario(SCENARIO)
+    ps = res.params
+    runs = build_run_set(sc, args.train, res.train_seed, VARY)
+    z0 = np.log(res.start)
+    fwd_s, grad_s = _forward_cost(runs, ps, z0)
+    budget = max(1, int(round(res.evaluations * grad_s / fwd_s)))
+    lo, hi = np.log([p.lower for p in ps]), np.log([p.upper for p in ps])
+    fig11 = design_figures(sc, ps, res.start, shapes=envelope_shapes(sc, 11))
+    limits = (fig11.disk_margin - 1e-9, fig11.noise_gain * (1 + 1e-9))  # as tune's "start"
+    bad = 10 * res.train_start
+    t0 = time.perf_counter()
+    cma_score = _Scored(sc, ps, runs, limits, bad)
+    cma_name = _cma(cma_score, z0, lo, hi, budget)
+    cma_s = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    rnd_score = _Scored(sc, ps, runs, limits, bad)
+    _random(rnd_score, lo, hi, budget)
+    rnd_s = time.perf_counter() - t0
+    held = build_run_set(sc, args.test, res.test_seed, VARY)
+    full = envelope_shapes(sc, 91)
+    rows = [
+        _row("paper gains (start)", res.test_start, res.figures_start, res.start, res.test_start),
+        _row("tune (gradient)", res.test_tuned, res.figures_tuned, res.tuned, res.test_start),
+    ]
+    for name, score in ((cma_name, cma_score), ("random search", rnd_score)):
+        v = res.start if score.best_z is None else np.exp(score.best_z)
+        rows.append(
+            _row(
+                name,
+                evaluate(held, ps, v),
+                design_figures(sc, ps, v, shapes=full),
+                v,
+                res.test_start,
+            )
+        )
+    out = {
+        "case": "paper case 2, lagged airframe, sensor noise, 3 s (morph 1-2 s), 1 kHz",
+        "params": PARAMS,
+        "vary": VARY,
+        "train_runs": args.train,
+        "test_runs": args.test,
+        "train_seed": res.train_seed,
+        "test_seed": res.test_seed,
+        "objective": "cvar95 of the per-run RMS attitude error (rad)",
+        "iterations": args.iterations,
+        "tune_gradient_evaluations": res.evaluations,
+        "tune_seconds": res.seconds,
+        "forward_eval_s": fwd_s,
+        "gradient_eval_s": grad_s,
+        "derivative_free_budget_forward_evals": budget,
+        "cma_seconds": cma_s,
+        "random_seconds": rnd_s,
+        "cma_feasible_evals": cma_score.n,
+        "random_feasible_evals": rnd_score.n,
+        "train_objective": {
+            "start": res.train_start,
+            "tune": res.train_tuned,
+            "cma": cma_score.best,
+            "random": rnd_score.best,
+        },
+        "designs": rows,
+        "target": ">= 3.5x lower held-out p95 attitude error than the paper's gains, at no higher "
+        "noise-to-control gain and no lower disk margin, <= 50 iterations, <= 10 min on 2 cores",
+        "met_3p5x": rows[1]["p95_ratio_start_over_design"] >= 3.5,
+        "total_seconds": time.perf_counter() - t_all,
+        "load_average_at_start": load,
+        "load_average_at_end": os.getloadavg(),
+        "machine": f"{platform.machine()} {platform.system()}, {os.cpu_count()} cores, JAX "
+        f"{jax.__version__} {jax.default_backend()}, float64; shared with other jobs (load above)",
+        "command": "python benchmarks/bench_tune.py"
+        + (f" --iterations {args.iterations} --train {args.train} --test {args.test}"),
+        "history": res.history,
+    }
+    name = "results_tune_quick" if args.quick else "results_tune"
+    (HERE / f"{name}.json").write_text(json.dumps(out, indent=2, default=float) + "\n")
+    (HERE / f"{name}.md").write_text(_markdown(out))
+    print(_markdown(out))
+
+
+def _markdown(out: dict[str, Any]) -> str:
+    lines = [
+        "# Tuning benchmark",
+        "",
+        f"Command: `{out['command']}`. Case: {out['case']}; tuned {', '.join(out['params'])}; "
+        f"Monte-Carlo over {', '.join(out['vary'])}; {out['train_runs']} training runs (seed "
+        f"{out['train_seed']}), {out['test_runs']} held-out runs (seed {out['test_seed']}), the "
+        "same held-out runs for every design.",
+        "",
+        "| design | kp (1/s^2) | kd (1/s) | w0 (rad/s) | held-out p95 att. err. (mrad) | paper/design | "
+        "min disk margin | max noise-to-control (1/s^2) | failures |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in out["designs"]:
+        v, h = r["values"], r["held_out"]
+        lines.append(
+            f"| {r['design']} | {v[0]:.4g} | {v[1]:.4g} | {v[2]:.4g} | {1e3 * h['p95_att_err']:.3f} "
+            f"| {r['p95_ratio_start_over_design']:.2f} | {r['disk_margin']:.4f} | "
+            f"{r['noise_gain']:.5g} | {h['failures']} |"
+        )
+    lines += [
+        "",
+        f"Budget: tune took {out['tune_gradient_evaluations']} gradient evaluations in "
+        f"{out['tune_seconds']:.0f} s ({out['iterations']} iterations); one gradient costs "
+        f"{out['gradient_eval_s']:.2f} s, one forward evaluation {out['forward_eval_s']:.2f} s, so "
+        f"the derivative-free searches got {out['derivative_free_budget_forward_evals']} feasible "
+        f"forward evaluations ({out['cma_seconds']:.0f} s and {out['random_seconds']:.0f} s).",
+        f"Target met (>= 3.5x): {out['met_3p5x']}. Whole script {out['total_seconds']:.0f} s; "
+        f"load average {out['load_average_at_start'][0]:.1f} at the start, "
+        f"{out['load_average_at_end'][0]:.1f} at the end ({out['machine']}).",
+        "",
+    ]
+    return "\n".join(lines)
+
+
+if __name__ == "__main__":
+    main()
