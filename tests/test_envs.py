@@ -6,6 +6,7 @@ The compile-heavy tests (each compiled env costs 10-30 s on two cores) share one
 
 from __future__ import annotations
 
+import dataclasses
 import subprocess
 import sys
 import textwrap
@@ -150,7 +151,9 @@ def _rollout(fns, key, actions):
 def test_check_env_passes(task):
     from gymnasium.utils.env_checker import check_env
 
-    env = MorphGapEnv(task, render_mode="rgb_array")
+    # through gymnasium.make: the env then has the spec that check_env's render checks use
+    env = gymnasium.make("morphquad/MorphGap-v0", render_mode="rgb_array", **TASK).unwrapped
+    assert isinstance(env, MorphGapEnv)
     check_env(env, skip_render_check=False)
     env.reset(seed=1)
     env.step(env.action_space.sample())
@@ -223,10 +226,11 @@ def test_observation_delay_is_exact(task, fns):
         a = jnp.asarray(rng.uniform(-0.3, 0.3, task.action_dim))
         obs, st, *_ = s(jax.random.PRNGKey(k), st, a)
         truth.append(true_observation(st))
-        # obs at k = true state at k - d (the start's state before step d); exact copies
+        # obs at k = true state at k - d (the start's state before step d); the truth here is
+        # evaluated eagerly, the env's inside jit: the Euler angles may differ by 1 ulp
         want = truth[max(k - d, 0)]
-        np.testing.assert_array_equal(obs[:16], want[:16])
-        np.testing.assert_array_equal(obs[18:21], want[16:19])
+        np.testing.assert_allclose(obs[:16], want[:16], rtol=1e-15, atol=1e-17)
+        np.testing.assert_allclose(obs[18:21], want[16:19], rtol=1e-15, atol=1e-17)
         np.testing.assert_array_equal(obs[21:], jnp.clip(a, -1, 1))  # the last action: not delayed
 
 
@@ -291,9 +295,11 @@ def test_vector_same_step_autoreset_step_by_step(task):
 @pytest.mark.slow  # compile-heavy (the README's test command stays under 5 min)
 def test_env_trajectory_equals_simulate(task, fns):
     """Physics agreement: the env against morphquad.simulate on the same episode's scenario."""
+    from morphquad.config.scenario import InitialConditions
     from morphquad.disturbances import Gust, Wind
     from morphquad.envs import arm_action
     from morphquad.envs.params import task_scenario
+    from morphquad.morphing import ServoStep
     from morphquad.world import Wall
 
     r, s, _, _ = fns
@@ -319,11 +325,11 @@ def test_env_trajectory_equals_simulate(task, fns):
         center_ned=ep.opening, width=ep.width, height=ep.height, thickness=task.wall_thickness
     )
     g = ep.gust
-    init = mq.InitialConditions(pos_w=tuple(map(float, p0)), vel_w=tuple(map(float, v0)))
+    init = InitialConditions(pos_w=tuple(map(float, p0)), vel_w=tuple(map(float, v0)))
     sc = task_scenario(
         task,
         true_af,
-        nominal,
+        task.template.controller.airframe,  # the controller's model (nominal rotor lag)
         wall,
         sp,
         np.asarray(arm_action(task, jnp.concatenate([jnp.zeros(3), a_arm]))),
@@ -331,6 +337,11 @@ def test_env_trajectory_equals_simulate(task, fns):
         initial=init,
         wind=Wind(gust=Gust(g.amplitude_w, g.t0, g.duration)),
     )
+    # the env starts in the X shape and commands the arms from its first step: a step of the
+    # command from X to the target at t = dt/2 (the servo then moves at its own rate limit)
+    target = sc.morph(0.0)
+    x = np.full(4, np.pi / 4)
+    sc = dataclasses.replace(sc, morph=ServoStep(x, target, 0.5 * task.control_dt, 1e6))
     res = mq.simulate(sc)
     ref = res["pos_w"][:: task.samples_per_step]
     got = np.asarray(traj)[: len(ref)]

@@ -46,6 +46,7 @@ __all__ = [
     "MorphGapState",
     "arm_action",
     "episode_model",
+    "observation",
     "rates_control",
     "reset",
     "step",
@@ -206,7 +207,8 @@ def true_observation(state: MorphGapState) -> Array:
     )
 
 
-def _observation(state: MorphGapState) -> Array:
+def observation(state: MorphGapState) -> Array:
+    """The agent's observation of ``state`` (delayed by ``state.episode.delay`` steps), (obs_dim,)."""
     delayed = state.buffer[state.episode.delay]
     ep = state.episode
     return jnp.concatenate(
@@ -251,7 +253,7 @@ def reset(key: Array, params: MorphGapParams) -> tuple[Array, MorphGapState]:
     )
     # strong dtypes: the state that step returns has the same types (no second compilation)
     state = jax.tree_util.tree_map(lambda x: jnp.asarray(x, dtype=x.dtype), state)
-    return _observation(state), state
+    return observation(state), state
 
 
 def rates_control(
@@ -434,4 +436,4 @@ def step(
         "clearance": clearance,
         "reward_terms": terms,
     }
-    return _observation(new), new, reward, terminated, timeout, info
+    return observation(new), new, reward, terminated, timeout, info

@@ -5,11 +5,12 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 from jax import Array
 
-from .core import MorphGapState, reset, step
+from .core import MorphGapState, observation, reset, step
 from .params import MorphGapParams
 
 __all__ = ["OUTCOMES", "episode_outcomes", "wilson_interval"]
@@ -19,7 +20,10 @@ OUTCOMES = ("success", "contact", "crash", "timeout")
 
 
 def episode_outcomes(
-    params: MorphGapParams, policy: Callable[[Array], Array], keys: Array
+    params: MorphGapParams,
+    policy: Callable[[Array], Array],
+    keys: Array,
+    delay: Array | int | None = None,
 ) -> dict[str, Array]:
     """Run one episode per key to its end (pure; jit it with ``params`` and ``policy`` fixed).
 
@@ -27,6 +31,8 @@ def episode_outcomes(
         params: the task.
         policy: observation (params.obs_dim,) -> action (params.action_dim,), pure JAX.
         keys: ``jax.random`` keys, (N, 2) (or typed keys, (N,)).
+        delay: the observation delay of every episode (agent steps, integer, at most
+            ``params.delay_buffer - 1``; may be traced); None: the drawn one.
 
     Returns:
         ``success``, ``contact``, ``crash``, ``timeout`` (bool, (N,)), ``steps`` (agent steps
@@ -36,6 +42,10 @@ def episode_outcomes(
     def one(key: Array) -> dict[str, Array]:
         k_reset, k_step = jax.random.split(key)
         obs, state = reset(k_reset, params)
+        if delay is not None:
+            d = jnp.asarray(delay, state.episode.delay.dtype)
+            state = eqx.tree_at(lambda s: s.episode.delay, state, d)
+            obs = observation(state)
         zero = jnp.zeros((), bool)
         init = (obs, state, zero, {o: zero for o in OUTCOMES}, jnp.zeros(()), jnp.zeros((), int))
 

@@ -65,8 +65,13 @@ def _info(info: dict[str, Any], state: MorphGapState) -> dict[str, Any]:
     return out
 
 
+OBS_BOUND = 1.0e3
+"""Bound of every observation entry: the divergence limits (100 m, 20 m/s, 60 rad/s) end an
+episode long before any entry reaches it."""
+
+
 def _spaces(params: MorphGapParams) -> tuple[spaces.Box, spaces.Box]:
-    obs = spaces.Box(-np.inf, np.inf, (params.obs_dim,), np.float32)
+    obs = spaces.Box(-OBS_BOUND, OBS_BOUND, (params.obs_dim,), np.float32)
     act = spaces.Box(-1.0, 1.0, (params.action_dim,), np.float32)
     return obs, act
 

@@ -109,7 +109,8 @@ class MorphGapParams(eqx.Module):
             velocity (m/s) about hover, each axis.
         mass_scale_range: factor on the body mass (the controller keeps the nominal one).
         inertia_scale_range: factor on the body inertia (the controller keeps the nominal one).
-        rotor_lag_range: first-order rotor time constant (s); the controller assumes none.
+        rotor_lag_range: first-order rotor time constant (s); the controller's model has the
+            range's middle.
         observation_delay_range: delay of the agent's observation (s), rounded to whole agent
             steps; at most ``max_observation_delay``.
         max_observation_delay: the delay buffer's length (s, static).
@@ -146,7 +147,7 @@ class MorphGapParams(eqx.Module):
     start_velocity_noise: float = eqx.field(static=True, default=0.02)
     mass_scale_range: tuple[float, float] = eqx.field(static=True, default=(0.9, 1.1))
     inertia_scale_range: tuple[float, float] = eqx.field(static=True, default=(0.85, 1.15))
-    rotor_lag_range: tuple[float, float] = eqx.field(static=True, default=(0.0, 0.03))
+    rotor_lag_range: tuple[float, float] = eqx.field(static=True, default=(0.005, 0.025))
     observation_delay_range: tuple[float, float] = eqx.field(static=True, default=(0.0, 0.04))
     max_observation_delay: float = eqx.field(static=True, default=0.08)
     gust_speed_range: tuple[float, float] = eqx.field(static=True, default=(0.0, 1.0))
@@ -278,7 +279,10 @@ def _template(params: MorphGapParams) -> SimModel:
         kind="window",
     )
     start = (0.0, 0.0, -params.start_height)
-    return build_model(task_scenario(params, af, af, wall, start, np.full(4, X_SHAPE)))
+    # the controller models the rotor lag at the middle of the drawn range (a nominal motor)
+    lag = 0.5 * (params.rotor_lag_range[0] + params.rotor_lag_range[1])
+    ctrl_af = af.with_options(rotor_time_constant=jnp.asarray(lag, af.body_mass.dtype))
+    return build_model(task_scenario(params, af, ctrl_af, wall, start, np.full(4, X_SHAPE)))
 
 
 def task_scenario(

@@ -29,10 +29,9 @@ def render_frame(
         trail: CoG positions so far (m, NED), (T, 3).
         size: width and height (pixels).
     """
-    import matplotlib
-
-    matplotlib.use("Agg", force=False)
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
+    from matplotlib.patches import Circle
 
     ep = state.episode
     o, w, h = np.asarray(ep.opening), float(ep.width), float(ep.height)
@@ -53,9 +52,7 @@ def render_frame(
         ax.plot(sign * trail[:, lat], trail[:, 0], color="tab:blue", lw=1)
         ax.plot(sign * rotors[:, lat], rotors[:, 0], "o", color="tab:red", ms=3)
         ax.add_patch(
-            matplotlib.patches.Circle(
-                (sign * goal[lat], goal[0]), params.goal_radius, fill=False, color="tab:green"
-            )
+            Circle((sign * goal[lat], goal[0]), params.goal_radius, fill=False, color="tab:green")
         )
         ax.set_xlim(c - 1.0, c + 1.0)
         ax.set_ylim(-0.5, goal[0] + 0.5)
@@ -64,6 +61,7 @@ def render_frame(
     top.set_title("top: east (m) / north (m)", fontsize=7)
     side.set_title("side: up (m) / north (m)", fontsize=7)
     fig.tight_layout()
-    fig.canvas.draw()
-    buf = np.asarray(fig.canvas.buffer_rgba())  # type: ignore[attr-defined]
+    canvas = FigureCanvasAgg(fig)
+    canvas.draw()
+    buf = np.asarray(canvas.buffer_rgba())
     return np.ascontiguousarray(buf[..., :3])
