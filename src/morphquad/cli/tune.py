@@ -86,12 +86,10 @@ def main(args: Any) -> int:
     """Run ``morphquad tune``; see the module docstring."""
     from ..scenario import load_scenario
     from ..tuning import parse_params, tune
-    from . import enable_compilation_cache
 
     sc = load_scenario(args.scenario)
     parse_params(sc, args.params)  # bad paths fail before any compilation
     weights = _weights(args.weight)
-    enable_compilation_cache()  # the gradient takes tens of seconds to compile
     res = tune(
         args.scenario,
         args.params,
