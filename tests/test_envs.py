@@ -348,3 +348,15 @@ def test_env_trajectory_equals_simulate(task, fns):
     # independent computation of the same physics (simulate's scan over the scenario's
     # model against the env's agent steps); float64 rounding only
     np.testing.assert_allclose(got, ref, rtol=0, atol=1e-9)
+
+
+@pytest.mark.slow  # compile-heavy (the README's test command stays under 5 min)
+def test_ppo_example_smoke(tmp_path):
+    from helpers import load_example
+
+    pytest.importorskip("optax")
+    mod = load_example("train_morphgap_ppo")
+    out = mod.main(["--smoke", "--out", str(tmp_path)])
+    assert (tmp_path / "curve.csv").exists() and (tmp_path / "delay_stress.json").exists()
+    assert [r["delay_ms"] for r in out["stress"]] == [0, 20, 40, 80]
+    assert out["curve"][0]["env_steps"] == 16  # 4 envs x 4 steps per update
