@@ -53,7 +53,7 @@ class Config(NamedTuple):
     max_grad_norm: float = 0.5
     hidden: int = 64
     eval_episodes: int = 64
-    eval_every: int = 10  # updates
+    eval_every: int = 20  # updates
 
 
 class Agent(eqx.Module):

@@ -116,6 +116,15 @@ def test_wilson_interval_matches_scipy():
         np.testing.assert_allclose(wilson_interval(k, n), (ci.low, ci.high), rtol=1e-9, atol=1e-12)
 
 
+def test_make_vec_builds_the_vector_env_with_its_declared_mode():
+    v = gymnasium.make_vec(
+        "morphquad/MorphGap-v0", num_envs=3, vectorization_mode="vector_entry_point"
+    )
+    assert isinstance(v, MorphGapVectorEnv) and v.num_envs == 3
+    assert v.metadata["autoreset_mode"] == gymnasium.vector.AutoresetMode.NEXT_STEP
+    assert v.observation_space.shape == (3, 28) and v.action_space.shape == (3, 7)
+
+
 def test_vector_env_refuses_unsupported_autoreset_mode():
     with pytest.raises(ConfigError, match="autoreset_mode"):
         MorphGapVectorEnv(2, autoreset_mode=gymnasium.vector.AutoresetMode.DISABLED)
