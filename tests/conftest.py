@@ -4,10 +4,26 @@ from __future__ import annotations
 
 import os
 
-import jax
-import numpy as np
-import pytest
-from hypothesis import settings
+# --- fast XLA compiles for the suite ---
+# The suite is dominated by XLA's CPU compiles, not by run time. XLA's older fusion code
+# generator (`--xla_cpu_use_fusion_emitters=false`) compiles the closed loops with 40 % less
+# CPU time (tests/test_stages.py and tests/test_plant.py: 76-78 s -> 46-47 s user time), so
+# every test process, and the subprocesses it starts (they inherit the environment), compiles
+# that way. It must be set before JAX starts its CPU client. LLVM -O0 on top would save more
+# (31-35 s) but miscompiles the disc-rectangle area (docs/decisions.md, "Test tiers and
+# workers"), so the optimisation level stays XLA's. Users keep XLA's defaults; the slow tier
+# checks that a closed loop gives the same numbers with them (tests/test_xla_level.py).
+# MORPHQUAD_TEST_XLA=default keeps XLA's defaults here too.
+if os.environ.get("MORPHQUAD_TEST_XLA", "fast") != "default":
+    _flags = os.environ.get("XLA_FLAGS", "")
+    if "xla_cpu_use_fusion_emitters" not in _flags:
+        os.environ["XLA_FLAGS"] = f"{_flags} --xla_cpu_use_fusion_emitters=false".strip()
+# --- end fast XLA compiles ---
+
+import jax  # noqa: E402
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+from hypothesis import settings  # noqa: E402
 
 # The suite checks the reference accuracy: float64, chosen before any array is built (the
 # library leaves JAX's configuration to its user; tests/test_architecture.py runs float32).

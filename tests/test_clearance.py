@@ -582,3 +582,23 @@ def test_no_warning_without_overlap(radius: float) -> None:
         warnings.simplefilter("error", mq.ClearanceWarning)
         af = mq.airframe_from_dict(_default_dict(radius), strict=True)
     assert float(af.rotor_radius[0]) == radius
+
+
+@pytest.mark.parametrize("name", ["default", "x4morf", "racer-5in", "micro"])
+def test_load_check_fast_compile_gives_the_default_numbers(name: str) -> None:
+    # The load check compiles its grid with XLA's fastest CPU options (LLVM -O0, no fusion
+    # emitters), a combination measured to miscompile disc_rectangle_area
+    # (docs/decisions.md, "Test tiers and workers"). This guards what the check reports: the
+    # same grid compiled with XLA's defaults (an independent compilation) must agree.
+    from morphquad.airframe import presets
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        af = mq.load_airframe(name)
+    rng = np.random.default_rng(3)
+    mesh = jnp.asarray(rng.uniform(0.0, np.pi / 2, (200, 4)))
+    fast = presets._grid_geometry_cpu(af, mesh, True)
+    ref = presets._grid_geometry_other(af, mesh, True)
+    # rounding of independent compilations only (1e-12 m, 1e-12 kg m^2 and m)
+    for f, r in zip(fast[:3], ref[:3], strict=True):
+        np.testing.assert_allclose(np.asarray(f), np.asarray(r), rtol=1e-12, atol=1e-12)

@@ -300,8 +300,16 @@ def _docs_with(slow: bool) -> list[str]:
     return [str(p.relative_to(ROOT)) for p in DOCS if any(s.slow == slow for s in doc_steps(p))]
 
 
-HEAVY_FAST = {"docs/tutorial.md", "docs/extending.md", "docs/model.md"}
-"""Docs whose fast steps alone take 8-10 s (each compiles a closed loop): their fast test runs
+HEAVY_FAST = {
+    "docs/tutorial.md",
+    "docs/extending.md",
+    "docs/model.md",
+    "docs/vehicles.md",
+    "docs/replay.md",
+    "docs/tuning.md",
+    "docs/morphgap.md",
+}
+"""Docs whose fast steps alone take 8-20 s (each compiles a closed loop): their fast test runs
 with the slow ones, to keep the default run under the README's five minutes; the slow test
 reruns every step of them anyway."""
 

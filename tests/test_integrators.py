@@ -97,6 +97,7 @@ def test_semi_implicit_euler_converges_at_first_order_to_rk4(af):
     assert 1.8 < e1 / e2 < 2.2 and 1.9 < e2 / e3 < 2.1
 
 
+@pytest.mark.slow  # compile-heavy (the README's test command stays under 5 min)
 def test_semi_implicit_euler_holds_hover(af):
     hover = hover_speeds(af, ARMS)
     s = initial_state(af, ARMS, rotor_speed=hover)

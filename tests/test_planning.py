@@ -196,6 +196,7 @@ def test_too_narrow_an_opening_is_refused_with_the_narrowest_footprint(airframe)
     assert f"{1e3 * err.needed:.1f} mm" in str(err)
 
 
+@pytest.mark.slow  # compile-heavy (the README's test command stays under 5 min)
 def test_window_requiring_a_partial_fold(airframe):
     # 340 mm wide: the X (381 mm) does not fit, a partial fold does
     gap = Gap(WALL, 0.0, width=0.34, height=0.25, thickness=0.05, kind="window")

@@ -424,6 +424,7 @@ def _linear_yaw_growth_independent(j_yy: float, j_zz: float) -> float:
     return float(np.log(np.max(np.abs(np.linalg.eigvals(big)))) / dt)
 
 
+@pytest.mark.slow  # shares the quick reproduction (~75 s on 2 cores)
 def test_c9_growth_before_saturation_matches_the_linear_loop(rep: Report, af) -> None:
     import morphquad as mq
 

@@ -52,6 +52,7 @@ VARIABLES: dict[str, tuple[str, str, tuple[str, ...] | None]] = {
         RPY,
     ),
     "d_ext": ("rad/s^2", "external channel disturbance", RPY),
+    "wind_w": ("m/s", "wind velocity at the sample times, NED world frame (windy runs)", XYZ),
     "saturated": ("1", "rotor at a speed limit", ROTORS),
     "yaw_limited": ("1", "allocation reduced the yaw torque", None),
     "tilt_scale": ("1", "allocation factor on the roll/pitch torques", None),

@@ -18,6 +18,7 @@ from typing import Any
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+import numpy as np
 from jax import Array
 
 from ..allocation import hover_speeds
@@ -277,6 +278,10 @@ def simulate(
         )
     check_log_memory(scenario, 1, max_log_bytes)
     model = build_model(scenario)
-    logs, status, step_end = _run_jit(model, jax.random.PRNGKey(scenario.seed), stages=stages)
+    key = jax.random.PRNGKey(scenario.seed)
+    logs, status, step_end = _run_jit(model, key, stages=stages)
     data = jax.device_get(logs).to_dict()
+    if model.wind is not None:  # the wind the run applied (its stream of ``key``, as run_model)
+        k_wind = jax.random.split(key)[0]
+        data["wind_w"] = np.asarray(wind_series(model.wind, k_wind, model.dt, model.n_steps))
     return SimResult.from_logs(scenario, data, int(status), int(step_end), model)
