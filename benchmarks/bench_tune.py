@@ -83,12 +83,17 @@ class _Scored:
         z = np.asarray(z, float)
         fig = design_figures(self.sc, self.ps, np.exp(z), shapes=self.shapes)
         ok = fig.stable and fig.disk_margin >= self.limits[0] and fig.noise_gain <= self.limits[1]
-        value = self.bad
+        # infeasible: above every feasible value, graded by the violation (log ratios to the
+        # bounds) so that CMA-ES sees a slope back to the feasible set (a flat penalty stopped
+        # it in its first generation)
+        excess = max(np.log(self.limits[0] / max(fig.disk_margin, 1e-9)), 0.0) + max(
+            np.log(max(fig.noise_gain, 1e-9) / self.limits[1]), 0.0
+        )
+        value = self.bad * (1.0 + excess + (0.0 if fig.stable else 1.0))
         if ok:
             self.n += 1
             st = evaluate(self.runs, self.ps, np.exp(z))
-            if st["failures"] == 0:
-                value = st["cvar95_att_err"]
+            value = st["cvar95_att_err"] if st["failures"] == 0 else self.bad
         if value < min(self.best, self.bad):  # only feasible designs whose runs all succeed
             self.best, self.best_z = value, z.copy()
         return float(value)
@@ -159,6 +164,14 @@ def main() -> None:
 
     load = os.getloadavg()
     t_all = time.perf_counter()
+
+    def progress(rec: dict[str, Any]) -> None:
+        print(
+            f"iteration {rec['iteration']}: objective {rec['objective']:.6g}, values "
+            f"{[round(v, 4) for v in rec['values']]}, {rec['seconds']:.0f} s",
+            flush=True,
+        )
+
     res = tune(
         SCENARIO,
         PARAMS,
@@ -167,6 +180,7 @@ def main() -> None:
         vary=VARY,
         iterations=args.iterations,
         objective="cvar95",
+        callback=progress,
     )
     sc = mq.load_scenario(SCENARIO)
     ps = res.params
