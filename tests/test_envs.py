@@ -369,3 +369,59 @@ def test_ppo_example_smoke(tmp_path):
     assert (tmp_path / "curve.csv").exists() and (tmp_path / "delay_stress.json").exists()
     assert [r["delay_ms"] for r in out["stress"]] == [0, 20, 40, 80]
     assert out["curve"][0]["env_steps"] == 16  # 4 envs x 4 steps per update
+
+
+@pytest.mark.slow  # compile-heavy (the README's test command stays under 5 min)
+def test_rates_mode_hovers_and_follows_a_roll_rate():
+    p = MorphGapParams(
+        action_mode="rates",
+        mass_scale_range=(1.0, 1.0),
+        inertia_scale_range=(1.0, 1.0),
+        rotor_lag_range=(0.015, 0.015),  # the controller's own model: no mismatch
+        gust_speed_range=(0.0, 0.0),
+        observation_delay_range=(0.0, 0.0),
+        start_position_noise=0.0,
+        start_velocity_noise=0.0,
+        max_episode_steps=40,
+    )
+    r, s, _, _ = compiled_functions(p)
+    obs, st = r(jax.random.PRNGKey(0))
+    p0 = np.asarray(st.sim.plant.pos_w)
+    hover = jnp.zeros(8)  # zero rates, thrust m g (nominal = true mass), X shape
+    for k in range(10):
+        obs, st, *_ = s(jax.random.PRNGKey(k), st, hover)
+    # at rest at hover thrust: the rotors start at hover speed and the mass is the nominal one;
+    # 2 mm over 0.2 s leaves room for the rotor model's start-up transient
+    np.testing.assert_allclose(np.asarray(st.sim.plant.pos_w), p0, atol=2e-3)
+    roll = jnp.zeros(8).at[0].set(0.1)  # p = 0.3 rad/s
+    for k in range(10):
+        obs, st, *_ = s(jax.random.PRNGKey(100 + k), st, roll)
+    # a first-order rate loop (kd = 20 1/s: 50 ms) reaches 0.3 rad/s within 0.2 s; the roll
+    # angle after 0.2 s is about 0.3 (0.2 - 0.05) = 0.045 rad (analytic first-order response)
+    assert obs[9] == pytest.approx(0.3, rel=0.1)
+    assert obs[6] == pytest.approx(0.045, rel=0.25)
+
+
+@pytest.mark.slow  # compile-heavy (the README's test command stays under 5 min)
+def test_float32_without_x64():
+    code = textwrap.dedent(
+        """
+        import warnings
+        warnings.simplefilter("ignore")
+        import jax, jax.numpy as jnp
+        from morphquad.envs import MorphGapParams, reset, step
+        p = MorphGapParams(max_episode_steps=5)
+        obs, st = jax.jit(lambda k: reset(k, p))(jax.random.PRNGKey(0))
+        f = jax.jit(lambda k, s, a: step(k, s, a, p))
+        for k in range(3):
+            obs, st, rew, term, trunc, info = f(jax.random.PRNGKey(k), st, jnp.zeros(7))
+        leaves = jax.tree_util.tree_leaves(st)
+        floats = {str(x.dtype) for x in leaves if jnp.issubdtype(x.dtype, jnp.floating)}
+        print(obs.dtype, rew.dtype, sorted(floats), bool(jnp.all(jnp.isfinite(obs))))
+        """
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, check=True, timeout=600
+    )
+    # JAX's default float without jax_enable_x64: every float of the state is float32
+    assert out.stdout.split() == ["float32", "float32", "['float32']", "True"]
