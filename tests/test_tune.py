@@ -294,3 +294,33 @@ def test_tune_improves_a_bad_design_by_an_independent_simulation(tiny, tmp_path)
     # and written as a scenario file is not possible for a Scenario object without a source
     with pytest.raises(ConfigError, match="source"):
         res.write_scenario(tmp_path / "t.toml")
+
+
+@pytest.mark.slow  # compile-heavy (the README's test command stays under 5 min)
+def test_cli_tune_writes_the_design_and_the_report(tiny, tmp_path, capsys):
+    import json
+    from importlib import resources
+
+    # the tiny problem as a file (the same model structure: the compiled gradient is reused)
+    text = (resources.files("morphquad") / "scenarios" / "paper-case2.toml").read_text()
+    text = text.replace("\nduration = 15.0", "\nduration = 0.4")
+    text = text.replace("\nkp = 100.0", "\nkp = 25.0").replace("\nkd = 20.0", "\nkd = 4.0")
+    src = tmp_path / "tiny.toml"
+    src.write_text(text)
+    argv = ["tune", str(src), "--params", "controller.kp,controller.kd", "--train", "3"]
+    argv += [
+        "--test",
+        "3",
+        "--iterations",
+        "2",
+        "--vary",
+        "airframe.body_mass=scale_uniform:0.9,1.1",
+    ]
+    assert main([*argv, "--out", str(tmp_path / "out")]) == 0
+    out = capsys.readouterr().out
+    assert "held-out p95 attitude error" in out and "wrote" in out
+    report = json.loads((tmp_path / "out" / "paper-case2-tune.json").read_text())
+    tuned = mq.load_scenario(tmp_path / "out" / "paper-case2-tuned.toml").controller
+    # the file holds the reported values (exact: repr of a float)
+    assert [tuned.kp, tuned.kd] == [p["tuned"] for p in report["params"]]
+    assert report["test"]["seed"] == 2 and report["train"]["seed"] == 1
