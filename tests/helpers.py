@@ -526,11 +526,12 @@ def _accumulators() -> Interface | None:
     if AbstractAccumulator is None:
         return None
     from morphquad.montecarlo.batch import SummaryAccumulator
+    from morphquad.tuning.objective import TuneAccumulator
 
     return Interface(
         name="accumulator",
         base=AbstractAccumulator,
-        instances=[("summary", SummaryAccumulator())],
+        instances=[("summary", SummaryAccumulator()), ("tune", TuneAccumulator())],
         call=_accumulator_call,
         points=lambda acc: [(_synthetic_log(2 * i), _synthetic_log(2 * i + 1)) for i in range(3)],
         loop_call=lambda acc, x: acc.update(x[0], x[1], jnp.asarray(True)),
