@@ -1,7 +1,7 @@
 """MorphGap benchmarks (not tests): throughput, the scripted baseline, Monte-Carlo compile time.
 
-Run: ``python benchmarks/bench_env.py [throughput] [baseline] [mc-compile] [--episodes N]``
-(no section: all three). Each section runs in a fresh process (cold compile; float32 or
+Run: ``python benchmarks/bench_env.py [throughput] [baseline] [rigid] [mc-compile]
+[--episodes N]`` (no section: throughput, baseline and mc-compile). Each section runs in a fresh process (cold compile; float32 or
 float64 chosen before any array is built) and merges its figures into
 ``benchmarks/results_env.json`` with the load average seen at its start: the 2-core machine
 is shared with other work, so the figures are lower bounds of what a quiet machine gives.
@@ -12,6 +12,7 @@ is shared with other work, so the figures are lower bounds of what a quiet machi
 - baseline: the scripted baseline (planner shape + GPI-ADRC cascade in position mode) on
   held-out episodes (keys from seed 2026, never used in training), success rate and its 95 %
   Wilson interval, outcome counts.
+- rigid: the same scripted policy on ``morphquad/MorphGapRigid-v0`` (arms frozen at the X).
 - mc-compile: the first call of ``simulate_batch`` (1000 runs of 1 s of the built-in
   ``hover`` scenario, summary only, body mass varied 5 %), array and scalarised layouts, each
   in its own process (almost all of it is compilation).
@@ -82,7 +83,7 @@ def throughput(dtype: str, steps: int = 20) -> dict:
     return out
 
 
-def baseline(n: int, batch: int = 250) -> dict:
+def baseline(n: int, batch: int = 250, rigid: bool = False) -> dict:
     import jax
     import numpy as np
 
@@ -92,8 +93,8 @@ def baseline(n: int, batch: int = 250) -> dict:
     from morphquad.scalarize import FAST_COMPILE_OPTIONS
 
     t_start = time.perf_counter()
-    p = MorphGapParams()
-    shape = scripted_shape(p)
+    p = MorphGapParams(rigid=rigid)
+    shape = scripted_shape(MorphGapParams())
     pol = ScriptedPolicy(jax.numpy.asarray(shape))
     run = jax.jit(
         lambda k: episode_outcomes(p, lambda o: scripted_policy(pol, o, p), k),
@@ -106,6 +107,7 @@ def baseline(n: int, batch: int = 250) -> dict:
     lo, hi = wilson_interval(k_ok, n)
     return {
         "episodes": n,
+        "rigid": rigid,
         "held_out_seed": 2026,
         "shape_deg": np.rad2deg(shape).round(2).tolist(),
         "success_rate": k_ok / n,
@@ -178,13 +180,15 @@ def main() -> None:
             print(json.dumps(throughput(arg)))
         elif kind == "baseline":
             print(json.dumps(baseline(int(arg))))
+        elif kind == "rigid":
+            print(json.dumps(baseline(int(arg), rigid=True)))
         else:
             print(json.dumps(mc_compile(arg)))
         return
     episodes = 1000
     if "--episodes" in argv:
         episodes = int(argv[argv.index("--episodes") + 1])
-    sections = [a for a in argv if a in ("throughput", "baseline", "mc-compile")] or [
+    sections = [a for a in argv if a in ("throughput", "baseline", "rigid", "mc-compile")] or [
         "throughput",
         "baseline",
         "mc-compile",
@@ -195,6 +199,9 @@ def main() -> None:
     if "baseline" in sections:
         _merge("baseline", _child(["baseline", str(episodes)]))
         print(json.dumps(json.loads(OUT.read_text())["baseline"], indent=1))
+    if "rigid" in sections:
+        _merge("baseline_rigid", _child(["rigid", str(episodes)]))
+        print(json.dumps(json.loads(OUT.read_text())["baseline_rigid"], indent=1))
     if "mc-compile" in sections:
         _merge("mc_compile", {lay: _child(["mc", lay]) for lay in ("array", "scalar")})
         print(json.dumps(json.loads(OUT.read_text())["mc_compile"], indent=1))
