@@ -51,9 +51,9 @@ VENV_BIN = Path(sys.executable).parent
 FENCE = re.compile(r"^```([\w-]*)[^\n]*\n(.*?)^```[ \t]*$", re.S | re.M)
 SHELL = {"bash", "sh", "console"}
 SLOW_SHELL = re.compile(
-    r"\bmorphquad\s+(airframe|run|montecarlo|reproduce|gap|gap-study|analyze)\b"
+    r"\bmorphquad\s+(airframe|run|montecarlo|reproduce|gap|gap-study|analyze|tune)\b"
 )
-SLOW_PYTHON = re.compile(r"\b(simulate_batch|run_study|reproduce|gap_study)\(")
+SLOW_PYTHON = re.compile(r"\b(simulate_batch|run_study|reproduce|gap_study|tune)\(")
 INSTALL_PART = re.compile(r"python3 -m venv \.venv|\. \.venv/bin/activate|pip install .*")
 TIMEOUT_FAST, TIMEOUT_SLOW = 300, 7200  # s
 

@@ -407,7 +407,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except MorphquadError as exc:
         print(f"morphquad: error: {exc}", file=sys.stderr)
         return 2
-    if args.command in ("run", "reproduce", "montecarlo", "airframe", "check"):
+    if args.command in ("run", "reproduce", "montecarlo", "airframe", "check", "gap", "tune"):
         enable_compilation_cache()
     try:
         with warnings.catch_warnings():
