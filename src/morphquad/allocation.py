@@ -232,9 +232,11 @@ def _allocate_one(airframe: Airframe, m: Array, wrench: Array, strategy: str) ->
     kt_sum = jnp.sum(m[0])
     hover_like = jnp.clip(jnp.full((4,), wrench[0] / kt_sum, m.dtype), lo, hi)
     omega_sq = jnp.where(singular, hover_like, omega_sq)
-    # double where: a rotor at zero speed (its lower limit) has a finite derivative (0), not inf
+    # double where: a rotor at zero speed (its lower limit) has a finite derivative (0), not inf;
+    # a NaN request stays NaN (the run's NaN status and invalid_request follow from it)
     pos = omega_sq > 0.0
-    speed = jnp.where(pos, jnp.sqrt(jnp.where(pos, omega_sq, 1.0)), 0.0)
+    rest = jnp.where(jnp.isnan(omega_sq), omega_sq, 0.0)
+    speed = jnp.where(pos, jnp.sqrt(jnp.where(pos, omega_sq, 1.0)), rest)
     tol = 1e-9 * hi
     saturated = (omega_sq <= lo + tol) | (omega_sq >= hi - tol)
     if strategy == "unbounded":
