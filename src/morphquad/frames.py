@@ -13,9 +13,10 @@ All functions are pure, accept leading batch axes ``...`` and are jit-, vmap- an
 
 from __future__ import annotations
 
-from typing import cast
+from typing import Any, cast
 
 import jax.numpy as jnp
+import numpy as np
 from jax import Array
 from jax.typing import ArrayLike
 
@@ -78,13 +79,12 @@ def quat_normalize(quat: ArrayLike) -> Array:
     return cast("Array", q / jnp.linalg.norm(q, axis=-1, keepdims=True))
 
 
-def quat_from_euler(euler: ArrayLike) -> Array:
-    """Quaternion ``quat_wb`` of ZYX Euler angles ``[roll, pitch, yaw]`` (rad), shape (..., 3)."""
-    e = jnp.asarray(euler)
-    cr, sr = jnp.cos(e[..., 0] / 2), jnp.sin(e[..., 0] / 2)
-    cp, sp = jnp.cos(e[..., 1] / 2), jnp.sin(e[..., 1] / 2)
-    cy, sy = jnp.cos(e[..., 2] / 2), jnp.sin(e[..., 2] / 2)
-    return jnp.stack(
+def _quat_from_euler(e: Any, xp: Any) -> Any:
+    """The formula of :func:`quat_from_euler` with the array module ``xp`` (jnp or numpy)."""
+    cr, sr = xp.cos(e[..., 0] / 2), xp.sin(e[..., 0] / 2)
+    cp, sp = xp.cos(e[..., 1] / 2), xp.sin(e[..., 1] / 2)
+    cy, sy = xp.cos(e[..., 2] / 2), xp.sin(e[..., 2] / 2)
+    return xp.stack(
         [
             cr * cp * cy + sr * sp * sy,
             sr * cp * cy - cr * sp * sy,
@@ -93,6 +93,16 @@ def quat_from_euler(euler: ArrayLike) -> Array:
         ],
         -1,
     )
+
+
+def quat_from_euler(euler: ArrayLike) -> Array:
+    """Quaternion ``quat_wb`` of ZYX Euler angles ``[roll, pitch, yaw]`` (rad), shape (..., 3)."""
+    return cast(Array, _quat_from_euler(jnp.asarray(euler), jnp))
+
+
+def quat_from_euler_np(euler: np.ndarray) -> np.ndarray:
+    """:func:`quat_from_euler` in numpy (float64, no JAX dispatch), (..., 3) -> (..., 4)."""
+    return cast(np.ndarray, _quat_from_euler(np.asarray(euler, float), np))
 
 
 def euler_from_quat(quat_wb: ArrayLike) -> Array:

@@ -26,6 +26,7 @@ import numpy as np
 
 from ..config.validators import POSITIVE, check_number
 from ..errors import ConfigError
+from ..frames import quat_from_euler_np
 
 __all__ = [
     "FIELDS",
@@ -80,26 +81,6 @@ WALL_VIEW = 1.5
 """Half size (m) of the part of each wall drawn around its opening (lateral and vertical)."""
 
 _EPS = 1e-9
-
-
-def quat_from_euler_np(euler: np.ndarray) -> np.ndarray:
-    """``quat_wb`` (scalar first) of ZYX Euler angles ``[roll, pitch, yaw]`` (rad), (..., 3) -> (..., 4).
-
-    The numpy twin of :func:`morphquad.frames.quat_from_euler` (same formula, no JAX dispatch).
-    """
-    e = np.asarray(euler, float)
-    cr, sr = np.cos(e[..., 0] / 2), np.sin(e[..., 0] / 2)
-    cp, sp = np.cos(e[..., 1] / 2), np.sin(e[..., 1] / 2)
-    cy, sy = np.cos(e[..., 2] / 2), np.sin(e[..., 2] / 2)
-    return np.stack(
-        [
-            cr * cp * cy + sr * sp * sy,
-            sr * cp * cy - cr * sp * sy,
-            cr * sp * cy + sr * cp * sy,
-            cr * cp * sy - sr * sp * cy,
-        ],
-        -1,
-    )
 
 
 def slerp(q0: np.ndarray, q1: np.ndarray, s: np.ndarray) -> np.ndarray:
