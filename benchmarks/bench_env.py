@@ -129,26 +129,21 @@ def mc_compile(layout: str) -> dict:
 
     sc = dataclasses.replace(mq.load_scenario("hover"), duration=1.0)
     load = os.getloadavg()[0]
-    t0 = time.perf_counter()
-    simulate_batch(
-        sc,
-        1000,
-        vary={"airframe.body_mass": "scale_normal:0.05"},
-        summary_only=True,
-        chunk_size=1000,
-        layout=layout,
-    )
-    first = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    simulate_batch(
-        sc,
-        1000,
-        vary={"airframe.body_mass": "scale_normal:0.05"},
-        summary_only=True,
-        chunk_size=1000,
-        layout=layout,
-    )
-    second = time.perf_counter() - t0
+
+    def batch() -> float:
+        t0 = time.perf_counter()
+        simulate_batch(
+            sc,
+            1000,
+            vary={"airframe.body_mass": "scale_normal:0.05"},
+            summary_only=True,
+            chunk_size=1000,
+            layout=layout,
+        )
+        return time.perf_counter() - t0
+
+    first = batch()  # compilation and run
+    second = batch()  # run only (compiled)
     return {
         "scenario": "hover, 1 s",
         "n_steps": sc.n_steps,
