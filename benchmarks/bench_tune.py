@@ -1,6 +1,7 @@
 """Gain-tuning benchmark (not a test): writes benchmarks/results_tune.json and results_tune.md.
 
-Run:  python benchmarks/bench_tune.py [--iterations K] [--train N] [--test M] [--quick]
+Run:  python benchmarks/bench_tune.py [--iterations K] [--train N] [--test M]
+      [--global-budget G] [--quick]
 
 Case (issue 13's target): the paper's case 2 (pitch disturbance 8 sin(2t) rad/s^2, position
 hold, X -> H morph over 1 s) on the ``lagged`` airframe (30 ms rotor lag) with sensor noise
@@ -14,15 +15,23 @@ shapes, 3 axes) and maximum noise-to-control gain no worse than the paper's gain
 
 Searches, all on the same training runs (same draws, same noise):
 
-1. ``tune`` (projected Adam in log-space, backtracking);
-2. CMA-ES (``cma`` package, ``pip install cma``; else scipy's differential evolution) in the same
-   log-box, infeasible designs scored as 10x the start's objective;
+1. ``tune`` (its default: a shifted Halton exploration of the log-box, then projected Adam
+   from the best 2 distinct points, with its stopping rule);
+2. CMA-ES (``cma`` package, ``pip install cma``; else scipy's differential evolution) started
+   at the paper's gains in the same log-box, infeasible designs scored above every feasible
+   one (graded by the violation);
 3. random search (log-uniform in the box, the same feasibility rule);
+4. ``tune --method local`` (projected Adam from the paper's gains only, for reference);
 
-the derivative-free searches get the same simulation budget as ``tune``: its gradient
-evaluations times the measured cost of one gradient over one forward evaluation. Every best
-design is then evaluated on the held-out set (other seed), beside the paper's gains on the
-same runs, with its loop figures over 91 shapes.
+the derivative-free searches get the same simulation budget as ``tune``: its forward
+evaluations plus its gradient evaluations times the measured cost of one gradient over one
+forward evaluation (only simulated, feasible designs count, as in ``tune``). Then, with its own
+and much larger budget (``--global-budget`` simulations), a global derivative-free search
+(scipy's differential evolution over the whole log-box): the evidence for the best ratio the
+bounds and constraints allow. Every best design is evaluated on the held-out set (other seed),
+beside the paper's gains on the same runs, with its loop figures over 91 shapes; the best one
+and the paper's gains are also evaluated without sensor noise, without the disturbance and
+without both (the same held-out runs otherwise): what the error is made of.
 """
 
 from __future__ import annotations
@@ -133,6 +142,26 @@ def _random(score: _Scored, lo: np.ndarray, hi: np.ndarray, budget: int) -> None
         tries += 1
 
 
+def _de_global(score: _Scored, lo: np.ndarray, hi: np.ndarray, budget: int) -> str:
+    """scipy's differential evolution over the whole box until ``budget`` feasible simulations."""
+    from scipy import __version__ as scipy_version
+    from scipy.optimize import differential_evolution
+
+    pop = 15  # scipy's default population: 15 x dimension
+    differential_evolution(
+        lambda z: score(z) if score.n < budget else score.bad,
+        list(zip(lo, hi, strict=True)),
+        popsize=pop,
+        maxiter=10_000,
+        tol=0.0,
+        seed=7,
+        polish=False,
+        init="sobol",
+        callback=lambda *a, **k: score.n >= budget,
+    )
+    return f"differential evolution (scipy {scipy_version}, popsize {pop} x dim, Sobol init)"
+
+
 def _row(
     name: str, held: dict[str, float], fig: Any, values: Any, start: dict[str, float]
 ) -> dict[str, Any]:
@@ -146,33 +175,52 @@ def _row(
     }
 
 
-def main() -> None:
-    """Run the three searches and write the results."""
-    ap = argparse.ArgumentParser()
-    ap.add_argument("--iterations", type=int, default=30)
-    ap.add_argument("--train", type=int, default=8)
-    ap.add_argument("--test", type=int, default=32)
-    ap.add_argument("--quick", action="store_true", help="2 iterations, 2+2 runs (a smoke test)")
-    args = ap.parse_args()
-    if args.quick:
-        args.iterations, args.train, args.test = 2, 2, 2
-    jax.config.update("jax_enable_x64", True)
-    warnings.simplefilter("ignore")  # the lagged preset's propeller-overlap warning
-    import morphquad as mq
-    from morphquad.analysis import envelope_shapes
-    from morphquad.tuning import build_run_set, design_figures, evaluate, tune
+def _budget_searches(ctx: dict[str, Any], budget: int, global_budget: int) -> dict[str, Any]:
+    """CMA-ES, random search (``budget``) and differential evolution (``global_budget``)."""
+    sc, ps, runs, limits, bad = ctx["sc"], ctx["ps"], ctx["runs"], ctx["limits"], ctx["bad"]
+    lo, hi, z0 = ctx["lo"], ctx["hi"], ctx["z0"]
+    out: dict[str, Any] = {}
+    for key in ("cma", "random", "global"):
+        t0 = time.perf_counter()
+        score = _Scored(sc, ps, runs, limits, bad)
+        if key == "cma":
+            name = _cma(score, z0, lo, hi, budget)
+        elif key == "random":
+            _random(score, lo, hi, budget)
+            name = "random search"
+        else:
+            name = _de_global(score, lo, hi, global_budget)
+        out[key] = {"name": name, "score": score, "seconds": time.perf_counter() - t0}
+        print(f"{name}: {score.n} feasible simulations, best {score.best:.6g}", flush=True)
+    return out
 
-    load = os.getloadavg()
-    t_all = time.perf_counter()
 
-    def progress(rec: dict[str, Any]) -> None:
-        print(
-            f"iteration {rec['iteration']}: objective {rec['objective']:.6g}, values "
-            f"{[round(v, 4) for v in rec['values']]}, {rec['seconds']:.0f} s",
-            flush=True,
-        )
+def _floor(sc: Any, ps: Any, n: int, seed: int, designs: dict[str, Any]) -> dict[str, Any]:
+    """Held-out p95 of each design with and without the sensor noise and the disturbance."""
+    import equinox as eqx
 
-    res = tune(
+    from morphquad.config.scenario import SensorNoise
+    from morphquad.tuning import build_run_set, evaluate
+
+    quiet = SensorNoise(0.0, 0.0, 0.0, 0.0)
+    calm = eqx.tree_at(lambda d: d.pitch.amplitude, sc.disturbance, 0.0)
+    cases = {
+        "everything": sc,
+        "no sensor noise": sc.replace(noise=quiet),
+        "no disturbance": sc.replace(disturbance=calm),
+        "neither": sc.replace(noise=quiet, disturbance=calm),
+    }
+    out: dict[str, Any] = {}
+    for case, variant in cases.items():
+        held = build_run_set(variant, n, seed, VARY)
+        out[case] = {d: evaluate(held, ps, v)["p95_att_err"] for d, v in designs.items()}
+    return out
+
+
+def _run_tune(args: Any, method: str, progress: Any) -> Any:
+    from morphquad.tuning import tune
+
+    return tune(
         SCENARIO,
         PARAMS,
         train=args.train,
@@ -180,44 +228,129 @@ def main() -> None:
         vary=VARY,
         iterations=args.iterations,
         objective="cvar95",
+        method=method,
+        explore=args.explore,
+        starts=args.starts,
         callback=progress,
     )
+
+
+def main() -> None:
+    """Run the searches and write the results."""
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--iterations", type=int, default=30)
+    ap.add_argument("--explore", type=int, default=32)
+    ap.add_argument("--starts", type=int, default=2)
+    ap.add_argument("--train", type=int, default=8)
+    ap.add_argument("--test", type=int, default=32)
+    ap.add_argument("--global-budget", type=int, default=600)
+    ap.add_argument("--quick", action="store_true", help="a smoke test: 2+2 runs, tiny budgets")
+    args = ap.parse_args()
+    if args.quick:
+        args.iterations, args.train, args.test, args.explore, args.global_budget = 2, 2, 2, 2, 6
+    jax.config.update("jax_enable_x64", True)
+    warnings.simplefilter("ignore")  # the lagged preset's propeller-overlap warning
+    import morphquad as mq
+    from morphquad.analysis import envelope_shapes
+    from morphquad.tuning import build_run_set, design_figures
+
+    load = os.getloadavg()
+    t_all = time.perf_counter()
+
+    def progress(rec: dict[str, Any]) -> None:
+        print(
+            f"start {rec['start']} iteration {rec['iteration']}: objective "
+            f"{rec['objective']:.6g}, values {[round(v, 4) for v in rec['values']]}, "
+            f"{rec['seconds']:.0f} s",
+            flush=True,
+        )
+
+    res = _run_tune(args, "global", progress)
     sc = mq.load_scenario(SCENARIO)
     ps = res.params
     runs = build_run_set(sc, args.train, res.train_seed, VARY)
     z0 = np.log(res.start)
     fwd_s, grad_s = _forward_cost(runs, ps, z0)
-    budget = max(1, int(round(res.evaluations * grad_s / fwd_s)))
-    lo, hi = np.log([p.lower for p in ps]), np.log([p.upper for p in ps])
+    budget = max(1, int(round(res.forward_evaluations + res.evaluations * grad_s / fwd_s)))
     fig11 = design_figures(sc, ps, res.start, shapes=envelope_shapes(sc, 11))
-    limits = (fig11.disk_margin - 1e-9, fig11.noise_gain * (1 + 1e-9))  # as tune's "start"
-    bad = 10 * res.train_start
-    t0 = time.perf_counter()
-    cma_score = _Scored(sc, ps, runs, limits, bad)
-    cma_name = _cma(cma_score, z0, lo, hi, budget)
-    cma_s = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    rnd_score = _Scored(sc, ps, runs, limits, bad)
-    _random(rnd_score, lo, hi, budget)
-    rnd_s = time.perf_counter() - t0
+    ctx = {
+        "sc": sc,
+        "ps": ps,
+        "runs": runs,
+        "z0": z0,
+        "lo": np.log([p.lower for p in ps]),
+        "hi": np.log([p.upper for p in ps]),
+        "limits": (fig11.disk_margin - 1e-9, fig11.noise_gain * (1 + 1e-9)),  # tune's "start"
+        "bad": 10 * res.train_start,
+    }
+    local = _run_tune(args, "local", progress)
+    found = _budget_searches(ctx, budget, args.global_budget)
     held = build_run_set(sc, args.test, res.test_seed, VARY)
     full = envelope_shapes(sc, 91)
     rows = [
         _row("paper gains (start)", res.test_start, res.figures_start, res.start, res.test_start),
-        _row("tune (gradient)", res.test_tuned, res.figures_tuned, res.tuned, res.test_start),
+        _row(
+            "tune (default: explore + multi-start)",
+            res.test_tuned,
+            res.figures_tuned,
+            res.tuned,
+            res.test_start,
+        ),
     ]
-    for name, score in ((cma_name, cma_score), ("random search", rnd_score)):
-        v = res.start if score.best_z is None else np.exp(score.best_z)
-        rows.append(
-            _row(
-                name,
-                evaluate(held, ps, v),
-                design_figures(sc, ps, v, shapes=full),
-                v,
-                res.test_start,
-            )
+    for key in ("cma", "random"):
+        rows.append(_scored_row(found[key], res, held, ps, sc, full))
+    rows.append(
+        _row(
+            "tune --method local (paper gains only)",
+            local.test_tuned,
+            local.figures_tuned,
+            local.tuned,
+            res.test_start,
         )
-    out = {
+    )
+    rows.append(_scored_row(found["global"], res, held, ps, sc, full))
+    best = min(rows[1:], key=lambda r: r["held_out"]["p95_att_err"])
+    floor = _floor(
+        sc, ps, args.test, res.test_seed, {"paper gains": res.start, best["design"]: best["values"]}
+    )
+    out = _summary(args, res, local, found, rows, floor, fwd_s, grad_s, budget)
+    out.update(
+        total_seconds=time.perf_counter() - t_all,
+        load_average_at_start=load,
+        load_average_at_end=os.getloadavg(),
+        machine=f"{platform.machine()} {platform.system()}, {os.cpu_count()} cores, JAX "
+        f"{jax.__version__} {jax.default_backend()}, float64; shared with other jobs (load above)",
+    )
+    name = "results_tune_quick" if args.quick else "results_tune"
+    (HERE / f"{name}.json").write_text(json.dumps(out, indent=2, default=float) + "\n")
+    (HERE / f"{name}.md").write_text(_markdown(out))
+    print(_markdown(out))
+
+
+def _scored_row(
+    found: dict[str, Any], res: Any, held: Any, ps: Any, sc: Any, full: Any
+) -> dict[str, Any]:
+    from morphquad.tuning import design_figures, evaluate
+
+    score = found["score"]
+    v = res.start if score.best_z is None else np.exp(score.best_z)
+    fig = design_figures(sc, ps, v, shapes=full)
+    return _row(found["name"], evaluate(held, ps, v), fig, v, res.test_start)
+
+
+def _summary(
+    args: Any,
+    res: Any,
+    local: Any,
+    found: dict[str, Any],
+    rows: list[dict[str, Any]],
+    floor: dict[str, Any],
+    fwd_s: float,
+    grad_s: float,
+    budget: int,
+) -> dict[str, Any]:
+    sims = {k: v["score"].n for k, v in found.items()}
+    return {
         "case": "paper case 2, lagged airframe, sensor noise, 3 s (morph 1-2 s), 1 kHz",
         "params": PARAMS,
         "vary": VARY,
@@ -227,41 +360,44 @@ def main() -> None:
         "test_seed": res.test_seed,
         "objective": "cvar95 of the per-run RMS attitude error (rad)",
         "iterations": args.iterations,
+        "explore": args.explore,
+        "starts": args.starts,
         "tune_gradient_evaluations": res.evaluations,
+        "tune_forward_evaluations": res.forward_evaluations,
+        "tune_iterations_run": sum(
+            1 for r in res.history if r.get("phase") == "local" and r["iteration"] > 0
+        ),
         "tune_seconds": res.seconds,
+        "local_gradient_evaluations": local.evaluations,
+        "local_forward_evaluations": local.forward_evaluations,
+        "local_seconds": local.seconds,
         "forward_eval_s": fwd_s,
         "gradient_eval_s": grad_s,
-        "derivative_free_budget_forward_evals": budget,
-        "cma_seconds": cma_s,
-        "random_seconds": rnd_s,
-        "cma_feasible_evals": cma_score.n,
-        "random_feasible_evals": rnd_score.n,
+        "equal_budget_forward_evals": budget,
+        "global_budget_forward_evals": args.global_budget,
+        "seconds": {k: v["seconds"] for k, v in found.items()},
+        "feasible_simulations": sims,
         "train_objective": {
             "start": res.train_start,
             "tune": res.train_tuned,
-            "cma": cma_score.best,
-            "random": rnd_score.best,
+            "tune_local": local.train_tuned,
+            **{k: v["score"].best for k, v in found.items()},
         },
         "designs": rows,
+        "floor_p95_att_err": floor,
         "target": ">= 3.5x lower held-out p95 attitude error than the paper's gains, at no higher "
         "noise-to-control gain and no lower disk margin, <= 50 iterations, <= 10 min on 2 cores",
         "met_3p5x": rows[1]["p95_ratio_start_over_design"] >= 3.5,
-        "total_seconds": time.perf_counter() - t_all,
-        "load_average_at_start": load,
-        "load_average_at_end": os.getloadavg(),
-        "machine": f"{platform.machine()} {platform.system()}, {os.cpu_count()} cores, JAX "
-        f"{jax.__version__} {jax.default_backend()}, float64; shared with other jobs (load above)",
+        "best_ratio_any_search": max(r["p95_ratio_start_over_design"] for r in rows),
         "command": "python benchmarks/bench_tune.py"
-        + (f" --iterations {args.iterations} --train {args.train} --test {args.test}"),
+        + f" --iterations {args.iterations} --explore {args.explore} --starts {args.starts}"
+        + f" --train {args.train} --test {args.test} --global-budget {args.global_budget}",
         "history": res.history,
     }
-    name = "results_tune_quick" if args.quick else "results_tune"
-    (HERE / f"{name}.json").write_text(json.dumps(out, indent=2, default=float) + "\n")
-    (HERE / f"{name}.md").write_text(_markdown(out))
-    print(_markdown(out))
 
 
 def _markdown(out: dict[str, Any]) -> str:
+    sims, secs = out["feasible_simulations"], out["seconds"]
     lines = [
         "# Tuning benchmark",
         "",
@@ -281,15 +417,38 @@ def _markdown(out: dict[str, Any]) -> str:
             f"| {r['p95_ratio_start_over_design']:.2f} | {r['disk_margin']:.4f} | "
             f"{r['noise_gain']:.5g} | {h['failures']} |"
         )
+    t = out["train_objective"]
     lines += [
         "",
-        f"Budget: tune took {out['tune_gradient_evaluations']} gradient evaluations in "
-        f"{out['tune_seconds']:.0f} s ({out['iterations']} iterations); one gradient costs "
-        f"{out['gradient_eval_s']:.2f} s, one forward evaluation {out['forward_eval_s']:.2f} s, so "
-        f"the derivative-free searches got {out['derivative_free_budget_forward_evals']} feasible "
-        f"forward evaluations ({out['cma_seconds']:.0f} s and {out['random_seconds']:.0f} s).",
-        f"Target met (>= 3.5x): {out['met_3p5x']}. Whole script {out['total_seconds']:.0f} s; "
-        f"load average {out['load_average_at_start'][0]:.1f} at the start, "
+        f"Equal budget: `tune` ran {out['tune_forward_evaluations']} forward and "
+        f"{out['tune_gradient_evaluations']} gradient evaluations ({out['tune_iterations_run']} "
+        f"local iterations of at most {out['iterations']}) in {out['tune_seconds']:.0f} s; one "
+        f"gradient costs {out['gradient_eval_s']:.2f} s, one forward evaluation "
+        f"{out['forward_eval_s']:.2f} s, so CMA-ES and random search got "
+        f"{out['equal_budget_forward_evals']} feasible forward evaluations each (they used "
+        f"{sims['cma']} in {secs['cma']:.0f} s and {sims['random']} in {secs['random']:.0f} s). "
+        f"`tune --method local`: {out['local_forward_evaluations']} forward and "
+        f"{out['local_gradient_evaluations']} gradient evaluations in {out['local_seconds']:.0f} s.",
+        f"Global search, its own budget: {sims['global']} feasible forward evaluations in "
+        f"{secs['global']:.0f} s.",
+        f"Training objective (CVaR95, mrad): paper {1e3 * t['start']:.3f}, tune "
+        f"{1e3 * t['tune']:.3f}, CMA-ES {1e3 * t['cma']:.3f}, random {1e3 * t['random']:.3f}, "
+        f"tune local {1e3 * t['tune_local']:.3f}, global DE {1e3 * t['global']:.3f}.",
+        "",
+        "What the held-out p95 attitude error (mrad) is made of: the same held-out runs without "
+        "sensor noise, without the pitch disturbance, without both.",
+        "",
+    ]
+    floor = out["floor_p95_att_err"]
+    names = list(next(iter(floor.values())))
+    lines += ["| case | " + " | ".join(names) + " |", "|---" * (len(names) + 1) + "|"]
+    for case, vals in floor.items():
+        lines.append(f"| {case} | " + " | ".join(f"{1e3 * vals[n]:.3f}" for n in names) + " |")
+    lines += [
+        "",
+        f"Target met by tune (>= 3.5x): {out['met_3p5x']}; best ratio of any search "
+        f"{out['best_ratio_any_search']:.2f}. Whole script {out['total_seconds']:.0f} s; load "
+        f"average {out['load_average_at_start'][0]:.1f} at the start, "
         f"{out['load_average_at_end'][0]:.1f} at the end ({out['machine']}).",
         "",
     ]

@@ -170,15 +170,16 @@ def _lagged_text() -> str:
     return (resources.files("morphquad") / "presets" / "lagged.toml").read_text()
 
 
-def test_per_axis_values_build_a_design_but_no_file(tmp_path):
+def test_per_axis_values_build_a_design_and_a_file(tmp_path):
     sc = mq.load_scenario("paper-case2")
     ps = parse_params(sc, ["controller.kp[1]", "controller.observer.bandwidth[1]"])
     design = design_scenario(sc, ps, [150.0, 70.0])
-    roll, pitch, _ = design.controller.attitude
+    roll, pitch, _ = mq.sim.build_model(design).controller.attitude
     assert (roll.kp, pitch.kp) == (100.0, 150.0)  # only pitch changes
     assert pitch.observer.bandwidth == 70.0 and roll.observer.bandwidth == 50.0
-    with pytest.raises(ConfigError, match=r"params: got 'controller.kp\[1\]'.*shared"):
-        write_scenario("paper-case2", ps, [150.0, 70.0], tmp_path / "t.toml")
+    # the file holds them in [controller.pitch] (tests/test_tune_axes.py: the round trip)
+    back = mq.load_scenario(write_scenario("paper-case2", ps, [150.0, 70.0], tmp_path / "t.toml"))
+    assert back.controller.axes == design.controller.axes
 
 
 def test_tune_checks_options_before_simulating():
@@ -188,6 +189,10 @@ def test_tune_checks_options_before_simulating():
         tune("paper-case2", ["controller.kp"], weights={"noize": 1.0})
     with pytest.raises(ConfigError, match="gradient"):
         tune("paper-case2", ["controller.kp"], gradient="central")
+    with pytest.raises(ConfigError, match="method: got 'grid'"):
+        tune("paper-case2", ["controller.kp"], method="grid")
+    with pytest.raises(ConfigError, match="starts: got 0"):
+        tune("paper-case2", ["controller.kp"], starts=0)
 
 
 @pytest.mark.parametrize(

@@ -1,6 +1,8 @@
 """``morphquad tune SCENARIO --params PATHS``: tune gains through the simulator, write the design.
 
-The command runs :func:`morphquad.tuning.tune` on the scenario with the given tunable paths
+The command runs :func:`morphquad.tuning.tune` (by default a global exploration of the bounds,
+then projected Adam from the best points: ``--method``, ``--explore``, ``--starts``) on the
+scenario with the given tunable paths
 (comma-separated, e.g. ``controller.kp,controller.kd,controller.observer.bandwidth``), a training
 set of ``--train`` runs and a held-out set of ``--test`` runs (``--vary`` distributions as in
 ``morphquad montecarlo``), prints the start and tuned values with the held-out figures, and
@@ -45,7 +47,30 @@ def add_parser(sub: Any) -> None:
         default="cvar95",
         help="risk measure of the per-run RMS attitude error over the training runs",
     )
-    t.add_argument("--iterations", type=int, default=30, metavar="K", help="Adam iterations")
+    t.add_argument(
+        "--iterations",
+        type=int,
+        default=30,
+        metavar="K",
+        help="Adam iterations in all (shared by the local starts)",
+    )
+    t.add_argument(
+        "--method",
+        choices=("global", "local"),
+        default="global",
+        help="global (default): explore the log-box, then refine the best few points; "
+        "local: refine the start only",
+    )
+    t.add_argument(
+        "--explore",
+        type=int,
+        default=32,
+        metavar="N",
+        help="feasible exploration points simulated (method global)",
+    )
+    t.add_argument(
+        "--starts", type=int, default=2, metavar="S", help="local searches (method global)"
+    )
     t.add_argument(
         "--vary",
         action="append",
@@ -98,6 +123,9 @@ def main(args: Any) -> int:
         objective=args.objective,
         vary=args.vary or None,
         iterations=args.iterations,
+        method=args.method,
+        explore=args.explore,
+        starts=args.starts,
         weights=weights,
         train_seed=args.seed,
         test_seed=args.seed + 1,
@@ -116,7 +144,7 @@ def main(args: Any) -> int:
         print(res.table())
         print(
             f"held-out p95 attitude error: x{res.improvement:.3g} lower; {res.evaluations} "
-            f"gradient evaluations, {res.seconds:.1f} s"
+            f"gradient and {res.forward_evaluations} forward evaluations, {res.seconds:.1f} s"
         )
         for p in written:
             print(f"wrote {p}")

@@ -36,7 +36,9 @@ from ..world import World
 from . import validators as v
 
 __all__ = [
+    "AXIS_NAMES",
     "AllocationKind",
+    "AxisGains",
     "AllocationRows",
     "BMode",
     "ControllerConfig",
@@ -130,6 +132,71 @@ def _loop(value: Any, field: str, literal: Any) -> None:
     v.check_choice(value, field, literal)
 
 
+AXIS_NAMES = ("roll", "pitch", "yaw")
+"""The attitude axes in channel order (the scenario file's ``[controller.roll]`` ... tables)."""
+
+
+@dataclasses.dataclass(frozen=True)
+class AxisGains:
+    """One attitude axis's own gains, overriding the shared ones (None: the shared value).
+
+    Attributes:
+        kp: proportional gain (1/s^2), instead of :attr:`ControllerConfig.kp`.
+        kd: derivative gain (1/s), instead of :attr:`ControllerConfig.kd`.
+        observer_bandwidth: the axis observer's ``w0`` (rad/s), instead of the
+            ``bandwidth`` of :attr:`ControllerConfig.observer` (an ``ObserverConfig``).
+    """
+
+    kp: float | None = None
+    kd: float | None = None
+    observer_bandwidth: float | None = None
+
+    def __post_init__(self) -> None:
+        for name, unit in (("kp", "1/s^2"), ("kd", "1/s"), ("observer_bandwidth", "rad/s")):
+            value = getattr(self, name)
+            if value is not None:
+                v.check_number(value, f"AxisGains.{name}", v.POSITIVE, unit=unit)
+
+    @property
+    def empty(self) -> bool:
+        """No value overridden."""
+        return self.kp is None and self.kd is None and self.observer_bandwidth is None
+
+
+def _check_axes(cfg: ControllerConfig) -> None:
+    """Per-axis gains need a built-in attitude law (and, for a bandwidth, an ObserverConfig)."""
+    f = "ControllerConfig.axes"
+    axes = cfg.axes
+    if not (
+        isinstance(axes, tuple) and len(axes) == 3 and all(isinstance(a, AxisGains) for a in axes)
+    ):
+        raise ConfigError(
+            f,
+            axes,
+            "three AxisGains (roll, pitch, yaw)",
+            "e.g. (AxisGains(), AxisGains(kp=150.0), AxisGains())",
+        )
+    if all(a.empty for a in axes):
+        return
+    if not isinstance(cfg.attitude, str):
+        raise ConfigError(
+            f,
+            axes,
+            "per-axis gains only with a built-in attitude law ('adrc' or 'pd')",
+            "set the gains of your own channel controllers directly",
+        )
+    if any(a.observer_bandwidth is not None for a in axes) and not (
+        cfg.attitude == "adrc" and isinstance(cfg.observer, ObserverConfig)
+    ):
+        raise ConfigError(
+            f,
+            axes,
+            "an observer bandwidth per axis only with attitude = 'adrc' and an observer "
+            "configuration ([controller.observer])",
+            "remove observer_bandwidth, or use the ADRC law",
+        )
+
+
 @dataclasses.dataclass(frozen=True)
 class ControllerConfig:
     """Controller settings of a scenario (defaults: docs/paper-notes.md section 3 and C9, C13, C14).
@@ -149,6 +216,8 @@ class ControllerConfig:
             ``"signed"`` or ``"paper"`` (C11).
         monitors: passive observers run on every attitude channel beside the controller's, fed
             the same measurements and applied inputs (e.g. an ESO to compare with the GPI).
+        axes: per-axis overrides (roll, pitch, yaw) of ``kp``, ``kd`` and the observer's
+            bandwidth (:class:`AxisGains`; the file's ``[controller.roll]`` ... tables).
 
     Plugging in your own components: ``attitude`` (or ``position``) may be a tuple of three
     :class:`~morphquad.controllers.AbstractChannelController` instances (roll, pitch, yaw; or
@@ -171,6 +240,7 @@ class ControllerConfig:
     allocation: AllocationKind | AbstractAllocator = "prioritized"
     allocation_rows: AllocationRows = "signed"
     monitors: tuple[ObserverConfig, ...] = ()
+    axes: tuple[AxisGains, AxisGains, AxisGains] = (AxisGains(), AxisGains(), AxisGains())
 
     def __post_init__(self) -> None:
         c = "ControllerConfig"
@@ -204,6 +274,17 @@ class ControllerConfig:
             isinstance(m, ObserverConfig) for m in self.monitors
         ):
             raise ConfigError(f"{c}.monitors", self.monitors, "a tuple of ObserverConfig")
+        _check_axes(self)
+
+    def axis_values(self, i: int) -> tuple[Any, Any, Any]:
+        """Attitude axis ``i``'s ``kp`` (1/s^2), ``kd`` (1/s) and observer (overrides applied)."""
+        g = self.axes[i]
+        obs = self.observer
+        if g.observer_bandwidth is not None and isinstance(obs, ObserverConfig):
+            obs = dataclasses.replace(obs, bandwidth=g.observer_bandwidth)
+        kp = self.kp if g.kp is None else g.kp
+        kd = self.kd if g.kd is None else g.kd
+        return kp, kd, obs
 
     def build(self, airframe: Airframe, dt: float, gravity: float = GRAVITY) -> CascadeController:
         """The cascade controller for ``airframe``, sample time ``dt`` (s) and ``gravity`` (m/s^2).
@@ -221,9 +302,7 @@ class ControllerConfig:
             observer = obs if isinstance(obs, AbstractObserver) else obs.build(dt)
             return ADRCChannel(observer, kp, kd, rate_source=self.rate_source, angle=angle)
 
-        att = tuple(
-            channel(self.attitude, self.kp, self.kd, self.observer, i == 2, i) for i in range(3)
-        )
+        att = tuple(channel(self.attitude, *self.axis_values(i), i == 2, i) for i in range(3))
         pos = tuple(
             channel(
                 self.position, self.position_kp, self.position_kd, self.position_observer, False, i

@@ -15,6 +15,8 @@ import numpy as np
 
 from ..airframe import Airframe, airframe_from_dict, load_airframe
 from ..config.scenario import (
+    AXIS_NAMES,
+    AxisGains,
     ControllerConfig,
     DivergenceLimits,
     InitialConditions,
@@ -39,6 +41,8 @@ from ..plant import IntegratorKind, PlantOptions
 from ..references import AbstractReference, Circle, Setpoints, Waypoints
 from ..world import world_from_dict
 from .schema import (
+    _AXIS,
+    _AXIS_UNITS,
     _CONTROLLER,
     _CONTROLLER_ENUMS,
     _CONTROLLER_NUMBERS,
@@ -292,8 +296,25 @@ def _controller(cfg: Any, source: str | None) -> ControllerConfig:
             _observer(m, f"{sec}.monitors[{i}]", ObserverConfig(), source)
             for i, m in enumerate(mons)
         )
-    with _named(sec, source):
+    axes = _axes(c, sec, source)
+    if axes is not None:
+        kw["axes"] = axes
+    with _named(sec, source, {"axes": "roll/pitch/yaw"}):
         return ControllerConfig(**kw)
+
+
+def _axes(c: Mapping[str, Any], sec: str, source: str | None) -> tuple[AxisGains, ...] | None:
+    """The ``[controller.roll]``, ``[controller.pitch]``, ``[controller.yaw]`` tables, if any."""
+    if not any(name in c for name in AXIS_NAMES):
+        return None
+    out = []
+    for name in AXIS_NAMES:
+        sub = f"{sec}.{name}"
+        t = _table(c.get(name, {}), sub, _AXIS, source)
+        kw = {k: _number(t[k], f"{sub}.{k}", source, unit=_AXIS_UNITS[k]) for k in _AXIS if k in t}
+        with _named(sub, source):
+            out.append(AxisGains(**kw))
+    return tuple(out)
 
 
 def _base_dir(source: str | None, base_dir: str | Path | None) -> Path | None:

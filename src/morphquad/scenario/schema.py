@@ -88,9 +88,15 @@ _CONTROLLER_ENUMS = {
     "allocation_rows": choices(AllocationRows),
 }
 _CONTROLLER_NUMBERS = ("kp", "kd", "position_kp", "position_kd", "max_tilt_deg")
+_AXIS = ("kp", "kd", "observer_bandwidth")
+"""Keys of a ``[controller.roll]`` / ``pitch`` / ``yaw`` table (per-axis attitude gains)."""
+_AXIS_UNITS = {"kp": "1/s^2", "kd": "1/s", "observer_bandwidth": "rad/s"}
 _CONTROLLER = (
     *_CONTROLLER_ENUMS,
     *_CONTROLLER_NUMBERS,
+    "roll",
+    "pitch",
+    "yaw",
     "observer",
     "position_observer",
     "monitors",

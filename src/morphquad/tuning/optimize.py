@@ -1,7 +1,11 @@
-"""``tune``: projected Adam in log-space with a backtracking line search, and its evaluation.
+"""``tune``: a global exploration, then projected Adam from the best few, and its evaluation.
 
 The optimiser's variable is ``z = log(values)``; the bounds are a box in ``z`` and projection
-is clipping. Each iteration takes the Adam direction (Kingma and Ba, ICLR 2015), shortened
+is clipping. With ``method="global"`` (the default) a randomly shifted Halton sequence over the
+box (plus the start) is simulated first, each point checked by the same loop constraints;
+projected Adam then refines the best ``starts`` distinct feasible points, and the best result
+wins. ``method="local"`` refines the start only. Every simulation (exploration, line search,
+gradients) is counted. Each iteration takes the Adam direction (Kingma and Ba, ICLR 2015), shortened
 until the candidate (1) lowers the training objective, (2) keeps every training run
 successful, and (3) meets the loop constraints of :func:`~morphquad.tuning.design.design_figures`
 (minimum disk margin over the envelope, maximum noise-to-control gain, all loops stable); the
@@ -16,7 +20,7 @@ import dataclasses
 import time
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 import equinox as eqx
 import jax
@@ -31,7 +35,20 @@ from .design import DesignFigures, design_figures
 from .objective import OBJECTIVES, RunSet, build_run_set, risk, run_metrics
 from .params import TuneParam, design_scenario, parse_params
 
-__all__ = ["TuneResult", "evaluate", "objective_and_gradient", "tune"]
+__all__ = [
+    "METHODS",
+    "SearchProblem",
+    "SearchRules",
+    "TuneResult",
+    "evaluate",
+    "halton",
+    "objective_and_gradient",
+    "search",
+    "tune",
+]
+
+METHODS = ("global", "local")
+"""Search methods of :func:`tune`: exploration + multi-start refinement, or the start only."""
 
 WEIGHTS = ("saturation", "effort", "noise")
 """Penalty weights: ``saturation`` (rad per N m of RMS torque shortfall), ``effort`` (rad per
@@ -53,6 +70,13 @@ def _reverse(
     runs: RunSet, params: tuple[TuneParam, ...], z: jax.Array, objective: str, w: Any
 ) -> Any:
     return jax.value_and_grad(_penalised, argnums=2, has_aux=True)(runs, params, z, objective, w)
+
+
+@eqx.filter_jit
+def _value(
+    runs: RunSet, params: tuple[TuneParam, ...], z: jax.Array, objective: str, w: Any
+) -> Any:
+    return _penalised(runs, params, z, objective, w)
 
 
 @eqx.filter_jit
@@ -165,7 +189,9 @@ class TuneResult:
         train_start, train_tuned: training objective (rad, penalties included).
         test_start, test_tuned: held-out statistics (:func:`evaluate`) on the same runs.
         figures_start, figures_tuned: envelope loop figures (:class:`DesignFigures`).
-        evaluations: gradient evaluations; seconds: wall time of the search.
+        evaluations: gradient evaluations; forward_evaluations: forward-only simulations of
+            the training set (exploration, shortened steps); seconds: wall time of the search.
+        method: the search method (:data:`METHODS`).
         source: the scenario file or name tuned (for :meth:`write_scenario`), if any.
         train_seed, test_seed, n_train, n_test, vary: the Monte-Carlo sets.
     """
@@ -190,6 +216,8 @@ class TuneResult:
     n_train: int
     n_test: int
     vary: dict[str, str]
+    forward_evaluations: int = 0
+    method: str = "global"
 
     @property
     def improvement(self) -> float:
@@ -222,6 +250,8 @@ class TuneResult:
             },
             "improvement_p95": self.improvement,
             "evaluations": self.evaluations,
+            "forward_evaluations": self.forward_evaluations,
+            "method": self.method,
             "seconds": self.seconds,
             "vary": self.vary,
             "history": self.history,
@@ -274,6 +304,7 @@ class _Problem:
     max_noise_gain: float
     noise_start: float
     evaluations: int = 0
+    forward_evaluations: int = 0
 
     def figures(self, z: np.ndarray) -> DesignFigures:
         return design_figures(self.scenario, self.params, np.exp(z), shapes=self.shapes)
@@ -339,6 +370,15 @@ class _Problem:
         ok = bool(np.all(met["ok"] > 0.5) and np.isfinite(value) and np.all(np.isfinite(grad)))
         return value + nv, grad + ng, ok
 
+    def value(self, z: np.ndarray, fig: DesignFigures) -> tuple[float, bool]:
+        """Objective only (one forward simulation of the training set) and the runs' success."""
+        self.forward_evaluations += 1
+        w = (self.weights[0], self.weights[1])
+        value, met = _value(self.runs, self.params, jnp.asarray(z, float), self.objective, w)
+        nv = self.weights[2] * fig.noise_gain / self.noise_start if self.weights[2] else 0.0
+        ok = bool(np.all(np.asarray(met["ok"]) > 0.5) and np.isfinite(float(value)))
+        return float(value) + nv, ok
+
 
 def _least_distance(s0: np.ndarray, jac: np.ndarray, rhs: np.ndarray) -> np.ndarray:
     """``argmin |s - s0|`` subject to ``jac @ s <= rhs`` (a few constraints: every active set)."""
@@ -375,46 +415,253 @@ def _adam_direction(
     return np.asarray(-lr * mhat / (np.sqrt(vhat) + 1e-12))
 
 
-def _search(
-    prob: _Problem,
-    z0: np.ndarray,
+@dataclasses.dataclass(frozen=True)
+class SearchRules:
+    """Step and stopping rules of the local search.
+
+    Attributes:
+        lr: Adam's step in ``z`` (log of the values).
+        max_backtracks: halvings of a step before an iteration gives up (and halves ``lr``).
+        tolerance: relative decrease of the objective below which an iteration is quiet.
+        patience: quiet iterations in a row (no step, or less than ``tolerance``) that stop it.
+    """
+
+    lr: float = 0.1
+    max_backtracks: int = 4
+    tolerance: float = 1e-3
+    patience: int = 2
+
+
+class SearchProblem(Protocol):
+    """What :func:`search` needs of a problem (``_Problem`` of :func:`tune`, or a test's).
+
+    ``figures(z)`` returns what ``feasible``, ``project``, ``value`` and ``evaluate`` take;
+    ``value`` is one forward simulation (objective, every run ok), ``evaluate`` one gradient
+    (objective, gradient in ``z``, ok); both count themselves in ``forward_evaluations`` and
+    ``evaluations``.
+    """
+
+    evaluations: int
+    forward_evaluations: int
+
+    def figures(self, z: np.ndarray) -> Any: ...  # noqa: D102
+
+    def feasible(self, fig: Any) -> bool: ...  # noqa: D102
+
+    def project(self, z: np.ndarray, step: np.ndarray, fig: Any) -> np.ndarray: ...  # noqa: D102
+
+    def value(self, z: np.ndarray, fig: Any) -> tuple[float, bool]: ...  # noqa: D102
+
+    def evaluate(self, z: np.ndarray, fig: Any) -> tuple[float, np.ndarray, bool]: ...  # noqa: D102
+
+
+def _line_search(
+    prob: SearchProblem,
+    z: np.ndarray,
+    f: float,
+    step: np.ndarray,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    max_backtracks: int,
+) -> tuple[Any, list[dict[str, Any]]]:
+    """The first feasible candidate along ``step`` (halved) that lowers ``f``, or None.
+
+    The full step is simulated with its gradient (it is usually taken); a shortened step is
+    simulated forward only, and its gradient computed once it is accepted.
+    """
+    scale, trials = 1.0, []
+    for k in range(max_backtracks + 1):
+        cand = np.clip(z + scale * step, lo, hi)
+        cfig = prob.figures(cand)
+        trial: dict[str, Any] = {"scale": scale, "feasible": prob.feasible(cfig)}
+        if trial["feasible"]:
+            if k == 0:
+                cf, cg, ok = prob.evaluate(cand, cfig)
+            else:
+                cf, ok = prob.value(cand, cfig)
+            trial.update(objective=cf, runs_ok=ok)
+            trials.append(trial)
+            if ok and cf < f:
+                if k > 0:
+                    cf, cg, _ = prob.evaluate(cand, cfig)
+                return (cand, cf, cg, cfig, scale), trials
+        else:
+            trials.append(trial)
+        scale *= 0.5
+    return None, trials
+
+
+def _local(
+    prob: SearchProblem,
+    start: tuple[float, np.ndarray, Any],
     lo: np.ndarray,
     hi: np.ndarray,
     iterations: int,
-    lr: float,
-    max_backtracks: int,
+    rules: SearchRules,
+    history: list[dict[str, Any]],
     callback: Callable[[dict[str, Any]], None] | None,
-) -> tuple[np.ndarray, float, list[dict[str, Any]]]:
-    """Projected Adam with backtracking; returns the best iterate, its objective, the history."""
-    t0 = time.perf_counter()
-    z = np.clip(z0, lo, hi)
-    fig = prob.figures(z)
-    f, g, _ = prob.evaluate(z, fig)
+    t0: float,
+    index: int = 0,
+) -> tuple[np.ndarray, float, int]:
+    """Projected Adam with backtracking from ``start = (f, z, figures)``.
+
+    Stops after ``iterations``, or once ``rules.patience`` iterations in a row found no step
+    or lowered the objective by less than ``rules.tolerance`` (relative). Appends one record
+    per iteration to ``history``; returns the best point, its objective and the iterations run.
+    """
+    f, z, fig = start
+    f, g, ok = prob.evaluate(z, fig)
     adam = {"m": np.zeros_like(z), "v": np.zeros_like(z), "t": 0}
-    history = [_record(0, z, f, True, 0.0, fig, t0)]
-    for it in range(1, iterations + 1):
+    lr, quiet, run = rules.lr, 0, 0
+    history.append({**_record(0, z, f, True, 0.0, fig, t0), "phase": "local", "start": index})
+    while run < iterations and quiet < rules.patience:
+        run += 1
         step = prob.project(z, _adam_direction(adam, g, lr), fig)
-        accepted, scale, trials = False, 1.0, []
-        for _ in range(max_backtracks + 1):
-            cand = np.clip(z + scale * step, lo, hi)
-            cfig = prob.figures(cand)
-            trial: dict[str, Any] = {"scale": scale, "feasible": prob.feasible(cfig)}
-            if trial["feasible"]:
-                cf, cg, ok = prob.evaluate(cand, cfig)
-                trial.update(objective=cf, runs_ok=ok)
-                if ok and cf < f:
-                    z, f, g, fig, accepted = cand, cf, cg, cfig, True
-            trials.append(trial)
-            if accepted:
-                break
-            scale *= 0.5
-        if not accepted:
+        found, trials = _line_search(prob, z, f, step, lo, hi, rules.max_backtracks)
+        decrease = 0.0
+        if found is not None:
+            z, cf, g, fig, scale = found
+            decrease, f = (f - cf) / max(abs(f), 1e-300), cf
+        else:
             lr *= 0.5  # no decrease along the direction: a shorter Adam step next time
-        history.append(_record(it, z, f, accepted, scale if accepted else 0.0, fig, t0))
-        history[-1]["trials"] = trials
+        quiet = quiet + 1 if decrease < rules.tolerance else 0
+        rec = _record(run, z, f, found is not None, scale if found else 0.0, fig, t0)
+        rec.update(phase="local", start=index, trials=trials)
+        history.append(rec)
         if callback is not None:
-            callback(history[-1])
-    return z, f, history
+            callback(rec)
+    return z, f, run
+
+
+def halton(n: int, dim: int, seed: int = 0) -> np.ndarray:
+    """``n`` points of the Halton sequence in ``[0, 1)^dim``, randomly shifted (mod 1).
+
+    The radical inverses of ``1..n`` in the first ``dim`` primes (Halton, Numerische
+    Mathematik 2, 1960), each coordinate shifted by a uniform draw of ``seed`` (the
+    Cranley-Patterson rotation), so that different seeds give different, equally even sets.
+
+    Returns:
+        ``(n, dim)``.
+    """
+    primes = [2, 3, 5, 7, 11, 13, 17, 19, 23, 29, 31, 37, 41, 43, 47, 53, 59, 61, 67, 71]
+    if dim > len(primes):
+        raise ConfigError("params", dim, f"at most {len(primes)} tuned values for the exploration")
+    out = np.zeros((n, dim))
+    for j in range(dim):
+        base = primes[j]
+        for i in range(n):
+            k, f, x = i + 1, 1.0, 0.0
+            while k > 0:
+                f /= base
+                x += f * (k % base)
+                k //= base
+            out[i, j] = x
+    shift = np.random.default_rng(seed).uniform(size=dim)
+    return np.asarray((out + shift) % 1.0)
+
+
+def _explore(
+    prob: SearchProblem, z0: np.ndarray, lo: np.ndarray, hi: np.ndarray, n: int, seed: int
+) -> list[tuple[float, np.ndarray, Any]]:
+    """Simulate the start and ``n`` feasible points of a shifted Halton set over the box.
+
+    Points that fail the loop constraints are skipped before any simulation (at most ``50 n``
+    points are drawn). Returns every feasible point whose runs all succeeded as
+    ``(objective, z, figures)``, best first.
+    """
+    cands = [z0, *(lo + (hi - lo) * halton(max(50 * n, 1), z0.size, seed))]
+    found, simulated = [], 0
+    for i, z in enumerate(cands):
+        if i > 0 and simulated >= n:
+            break
+        fig = prob.figures(z)
+        if not prob.feasible(fig):
+            continue
+        f, ok = prob.value(z, fig)
+        simulated += i > 0
+        if ok:
+            found.append((f, np.asarray(z, float), fig))
+    return sorted(found, key=lambda t: t[0])
+
+
+def _distinct(
+    found: Sequence[tuple[float, np.ndarray, Any]],
+    lo: np.ndarray,
+    hi: np.ndarray,
+    k: int,
+    spacing: float = 0.15,
+) -> list[tuple[float, np.ndarray, Any]]:
+    """The best ``k`` points at least ``spacing`` apart in the box scaled to the unit cube."""
+    width = np.where(hi > lo, hi - lo, 1.0)
+    chosen: list[tuple[float, np.ndarray, Any]] = []
+    for item in found:
+        u = (item[1] - lo) / width
+        if all(np.linalg.norm(u - (c[1] - lo) / width) >= spacing for c in chosen):
+            chosen.append(item)
+        if len(chosen) == k:
+            break
+    return chosen
+
+
+def search(
+    prob: SearchProblem,
+    z0: np.ndarray,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    plan: Mapping[str, Any],
+    rules: SearchRules,
+    callback: Callable[[dict[str, Any]], None] | None = None,
+) -> tuple[np.ndarray, float, float, list[dict[str, Any]]]:
+    """Exploration, then projected Adam from the best distinct points (:func:`tune`'s search).
+
+    Args:
+        prob: the problem (:class:`SearchProblem`).
+        z0: the start, ``(d,)``, in the box ``[lo, hi]`` (log of the values).
+        lo: the box's lower corner, ``(d,)``.
+        hi: its upper corner, ``(d,)``.
+        plan: ``method`` (:data:`METHODS`), ``explore`` (feasible exploration points),
+            ``starts`` (local searches), ``seed`` (the exploration's shift), ``iterations``
+            (local iterations in all).
+        rules: the local search's :class:`SearchRules`.
+        callback: called with each local iteration's record.
+
+    Returns:
+        ``(best z, its objective, the start's objective, history)``: the start's record first,
+        then the exploration's best (``simulated``: forward simulations so far), then the
+        local iterations (``phase = "local"``, ``start``: which start).
+
+    Raises:
+        ConfigError: the start fails the constraints or a run.
+    """
+    t0 = time.perf_counter()
+    z0 = np.clip(z0, lo, hi)
+    n = plan["explore"] if plan["method"] == "global" else 0
+    found = _explore(prob, z0, lo, hi, n, plan["seed"])
+    start = next((t for t in found if np.array_equal(t[1], z0)), None)
+    if start is None:
+        raise ConfigError(
+            "scenario",
+            [float(v) for v in np.exp(z0)],
+            "a start design that meets the constraints and flies every training run",
+            "loosen min_disk_margin / max_noise_gain or start from a design that flies",
+        )
+    history = [{**_record(0, z0, start[0], True, 0.0, start[2], t0), "phase": "start"}]
+    history.append(
+        {
+            **_record(0, found[0][1], found[0][0], True, 0.0, found[0][2], t0),
+            "phase": "explore",
+            "simulated": prob.forward_evaluations,
+        }
+    )
+    starts = _distinct(found, lo, hi, plan["starts"] if n else 1)
+    best_z, best_f, left = found[0][1], found[0][0], plan["iterations"]
+    for i, s in enumerate(starts):
+        cap = left // (len(starts) - i)
+        z, f, run = _local(prob, s, lo, hi, cap, rules, history, callback, t0, i)
+        left -= run
+        if f < best_f:
+            best_z, best_f = z, f
+    return best_z, best_f, start[0], history
 
 
 def _record(
@@ -449,6 +696,12 @@ def tune(
     objective: str = "cvar95",
     vary: Mapping[str, str] | Sequence[str] | None = None,
     iterations: int = 30,
+    method: str = "global",
+    explore: int = 32,
+    starts: int = 2,
+    explore_seed: int = 0,
+    tolerance: float = 1e-3,
+    patience: int = 2,
     learning_rate: float = 0.1,
     weights: Mapping[str, float] | None = None,
     bounds: dict[str, tuple[float, float]] | None = None,
@@ -473,7 +726,18 @@ def tune(
         objective: ``"p95"``, ``"cvar95"`` or ``"mean"`` of the per-run RMS attitude error.
         vary: Monte-Carlo distributions (as ``simulate_batch``'s); None: only the sensor noise
             differs between runs.
-        iterations: Adam iterations (each one gradient evaluation, more when it backtracks).
+        iterations: Adam iterations in all, shared by the local starts (each one gradient
+            evaluation; a shortened step adds forward simulations).
+        method: ``"global"`` (default): simulate the start and ``explore`` feasible points of a
+            shifted Halton set over the log-box, then refine the best ``starts`` points at
+            least 15 % of the box apart; ``"local"``: refine the start only.
+        explore: feasible exploration points simulated (each one forward evaluation of the
+            training set; points that fail the loop constraints are not simulated).
+        starts: local searches, from the best distinct exploration points.
+        explore_seed: seed of the exploration set's random shift.
+        tolerance: a local search stops once ``patience`` iterations in a row lowered the
+            objective by less than this fraction (or found no step).
+        patience: see ``tolerance``.
         learning_rate: Adam's step in ``log(value)`` (0.1: about 10 % per iteration).
         weights: penalty weights (:data:`WEIGHTS`), default none.
         bounds: path -> ``(lower, upper)``; default a factor 10 around the start.
@@ -500,6 +764,13 @@ def tune(
     obj, w, lr = _check_options(
         objective, weights, iterations, train_seed, test_seed, n_shapes, learning_rate, gradient
     )
+    plan = _check_plan(method, explore, starts, explore_seed, iterations)
+    rules = SearchRules(
+        lr,
+        check_int(max_backtracks, "max_backtracks", 0),
+        check_number(tolerance, "tolerance", POSITIVE),
+        check_int(patience, "patience", 1),
+    )
     t0 = time.perf_counter()
     runs = build_run_set(sc, check_int(train, "train", 1), train_seed, vary)
     shapes = _shapes(sc, n_shapes)
@@ -510,9 +781,26 @@ def tune(
     noise0 = fig0.noise_gain if np.isfinite(fig0.noise_gain) and fig0.noise_gain > 0 else 1.0
     prob = _Problem(sc, ps, runs, obj, w, gradient, shapes, dm_min, noise_max, noise0)
     lo, hi = np.log([p.lower for p in ps]), np.log([p.upper for p in ps])
-    z, f, history = _search(prob, z0, lo, hi, iterations, lr, max_backtracks, callback)
+    z, f, f0, history = search(prob, z0, lo, hi, plan, rules, callback)
     seconds = time.perf_counter() - t0
-    return _finish(sc, source, ps, obj, z0, z, history, prob, seconds, test, test_seed, vary)
+    res = _finish(sc, source, ps, obj, z0, z, history, prob, seconds, test, test_seed, vary)
+    res.train_start, res.train_tuned, res.method = f0, f, plan["method"]
+    return res
+
+
+def _check_plan(
+    method: object, explore: object, starts: object, seed: object, iterations: object
+) -> dict[str, Any]:
+    """Check the search plan's options (ConfigError naming the option)."""
+    if method not in METHODS:
+        raise ConfigError("method", method, "one of " + ", ".join(METHODS))
+    return {
+        "method": method,
+        "explore": check_int(explore, "explore", 0),
+        "starts": check_int(starts, "starts", 1),
+        "seed": check_int(seed, "explore_seed", 0),
+        "iterations": check_int(iterations, "iterations", 0),
+    }
 
 
 def _check_options(
@@ -585,6 +873,7 @@ def _finish(
         figures_start=design_figures(sc, ps, start, shapes=full),
         figures_tuned=design_figures(sc, ps, tuned, shapes=full),
         evaluations=prob.evaluations,
+        forward_evaluations=prob.forward_evaluations,
         seconds=seconds,
         source=source,
         train_seed=prob.runs.seed,

@@ -7,9 +7,11 @@ names as ``morphquad montecarlo --vary`` where that command has them):
 path                                        what it sets
 ==========================================  ======================================================
 ``controller.kp``, ``controller.kd``        attitude gains of all three axes (1/s^2, 1/s)
-``controller.kp[i]``, ``controller.kd[i]``  one axis: 0 roll, 1 pitch, 2 yaw
+``controller.kp[i]``, ``controller.kd[i]``  one axis: 0 roll, 1 pitch, 2 yaw (the file's
+                                            ``[controller.roll]`` ... ``kp``, ``kd``)
 ``controller.observer.bandwidth``           attitude observer bandwidth ``w0`` (rad/s), all axes
-``controller.observer.bandwidth[i]``        one axis
+``controller.observer.bandwidth[i]``        one axis (``[controller.pitch]``
+                                            ``observer_bandwidth``, ...)
 ``controller.position_kp``, ``..._kd``      position gains (1/s^2, 1/s), ``[i]``: x, y, z
 ``controller.position_observer.bandwidth``  position observer bandwidth (``position = "adrc"``)
 ==========================================  ======================================================
@@ -108,11 +110,20 @@ def _split_path(path: object) -> tuple[str, int | None]:
     return base, idx
 
 
-def _start_value(scenario: Scenario, path: str, loop: str, quantity: str) -> float:
+def _start_value(
+    scenario: Scenario, path: str, loop: str, quantity: str, axis: int | None = None
+) -> float:
     ctrl = scenario.controller
     kind = ctrl.attitude if loop == "attitude" else ctrl.position
     if not isinstance(kind, str):
         raise ConfigError("params", path, f"a built-in {loop} loop ('adrc' or 'pd')")
+    if loop == "attitude" and axis is not None:  # the axis's own value where the file has one
+        own = getattr(
+            ctrl.axes[axis], "observer_bandwidth" if quantity == "bandwidth" else quantity
+        )
+        if own is not None:
+            _start_value(scenario, path, loop, quantity)  # the same checks as a shared path
+            return float(own)
     if quantity != "bandwidth":
         prefix = "" if loop == "attitude" else "position_"
         return float(getattr(ctrl, prefix + quantity))
@@ -176,7 +187,7 @@ def parse_params(
     for path in items:
         base, idx = _split_path(path)
         loop, quantity, _ = TUNABLE[base]
-        start = _start_value(scenario, str(path), loop, quantity)
+        start = _start_value(scenario, str(path), loop, quantity, idx)
         axes = (idx,) if idx is not None else (0, 1, 2)
         for a in axes:
             if (base, a) in seen:
@@ -288,47 +299,46 @@ def apply_params(model: SimModel, params: Sequence[TuneParam], values: jax.Array
     return new
 
 
-def _per_axis(params: Sequence[TuneParam]) -> bool:
-    return any(len(p.axes) != 3 for p in params)
-
-
 def design_scenario(
     scenario: Scenario, params: Sequence[TuneParam], values: Sequence[float] | np.ndarray
 ) -> Scenario:
     """The scenario with the tuned values, as a plain :class:`~morphquad.sim.Scenario`.
 
     Shared values (paths without an axis index) go into the controller's configuration
-    (``kp``, ``kd``, the observer's ``bandwidth``); with a per-axis value the attitude (or
-    position) loop becomes three channel controllers built from the configuration with the
-    tuned values (a scenario file cannot hold that: see :func:`~morphquad.tuning.write_scenario`).
+    (``kp``, ``kd``, the observer's ``bandwidth``); a per-axis attitude value goes into
+    :attr:`~morphquad.sim.ControllerConfig.axes` (the file's ``[controller.roll]`` ... tables);
+    with a per-axis position value the position loop becomes three channel controllers built
+    from the configuration with the tuned values (a scenario file cannot hold that).
     """
     vals = [float(v) for v in values]
     ctrl = scenario.controller
     kw: dict[str, Any] = {}
+    axes = list(ctrl.axes)
     for p, v in zip(params, vals, strict=True):
         if len(p.axes) != 3:
+            if p.loop == "attitude":
+                key = "observer_bandwidth" if p.quantity == "bandwidth" else p.quantity
+                axes[p.axes[0]] = dataclasses.replace(axes[p.axes[0]], **{key: v})
             continue
+        if p.loop == "attitude":  # a shared value replaces any axis's own (as apply_params does)
+            key = "observer_bandwidth" if p.quantity == "bandwidth" else p.quantity
+            axes = [dataclasses.replace(a, **{key: None}) for a in axes]
         prefix = "" if p.loop == "attitude" else "position_"
         if p.quantity == "bandwidth":
             name = "observer" if p.loop == "attitude" else "position_observer"
             kw[name] = dataclasses.replace(kw.get(name, getattr(ctrl, name)), bandwidth=v)
         else:
             kw[prefix + p.quantity] = v
-    ctrl = dataclasses.replace(ctrl, **kw)
-    if _per_axis(params):
+    ctrl = dataclasses.replace(ctrl, **kw, axes=(axes[0], axes[1], axes[2]))
+    if any(p.loop == "position" and len(p.axes) != 3 for p in params):
         from ..sim import build_model
 
         model = build_model(scenario.replace(controller=ctrl))
-        loops = {
-            "attitude": list(model.controller.attitude),
-            "position": list(model.controller.position),
-        }
+        pos = list(model.controller.position)
         for p, v in zip(params, vals, strict=True):
-            for a in p.axes:
-                loops[p.loop][a] = _with_value(loops[p.loop][a], p.quantity, v)
-        for loop in ("attitude", "position"):
-            if any(p.loop == loop and len(p.axes) != 3 for p in params):
-                ctrl = dataclasses.replace(ctrl, **{loop: tuple(loops[loop])})  # type: ignore[arg-type]
+            for a in p.axes if p.loop == "position" else ():
+                pos[a] = _with_value(pos[a], p.quantity, v)
+        ctrl = dataclasses.replace(ctrl, position=tuple(pos))
     return scenario.replace(controller=ctrl)
 
 

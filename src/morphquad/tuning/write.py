@@ -4,8 +4,11 @@ The source file (or built-in scenario) is read as TOML, the tuned keys of its ``
 table are set (``kp``, ``kd``, ``position_kp``, ``position_kd``, ``[controller.observer]`` and
 ``[controller.position_observer]`` ``bandwidth``), a relative airframe path is made relative
 to the new file's folder, and the table is written back with :func:`dumps` (comments of the
-source are not kept). A per-axis value has no key in the scenario format (one ``kp`` serves
-the three attitude axes): writing it raises :class:`~morphquad.errors.ConfigError`.
+source are not kept). A per-axis attitude value goes into the axis's table
+(``[controller.roll]``, ``[controller.pitch]``, ``[controller.yaw]``: ``kp``, ``kd``,
+``observer_bandwidth``); a shared value replaces the axis tables' key of the same quantity. A
+per-axis position value has no key in the scenario format: writing it raises
+:class:`~morphquad.errors.ConfigError`.
 """
 
 from __future__ import annotations
@@ -18,6 +21,7 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
+from ..config.scenario import AXIS_NAMES
 from ..errors import ConfigError
 from ..scenario import list_scenarios
 from .params import TuneParam
@@ -94,19 +98,31 @@ def tuned_table(
     """A copy of a scenario table with the tuned controller keys set.
 
     Raises:
-        ConfigError: a per-axis parameter (the scenario format holds one value for all axes).
+        ConfigError: a per-axis position parameter (the scenario format holds one value for
+            the three position axes).
     """
     out = dict(data)
     ctrl = dict(out.get("controller", {}))
     for p, v in zip(params, values, strict=True):
-        if len(p.axes) != 3:
+        if len(p.axes) != 3 and p.loop == "position":
             raise ConfigError(
                 "params",
                 p.path,
-                "a value shared by the three axes to write a scenario file",
-                "the scenario format has one value per loop; use the tuned Scenario object "
-                "(TuneResult.scenario), or tune the shared path",
+                "a position value shared by the three axes to write a scenario file",
+                "the scenario format has one position gain per loop; use the tuned Scenario "
+                "object (TuneResult.scenario), or tune the shared path",
             )
+        if p.loop == "attitude":
+            key = "observer_bandwidth" if p.quantity == "bandwidth" else p.quantity
+            for a in p.axes if len(p.axes) == 3 else ():  # shared: drop the axes' own values
+                ax = {k: x for k, x in dict(ctrl.get(AXIS_NAMES[a], {})).items() if k != key}
+                ctrl.pop(AXIS_NAMES[a], None)
+                if ax:
+                    ctrl[AXIS_NAMES[a]] = ax
+            if len(p.axes) != 3:
+                name = AXIS_NAMES[p.axes[0]]
+                ctrl[name] = {**dict(ctrl.get(name, {})), key: float(v)}
+                continue
         if p.quantity == "bandwidth":
             name = "observer" if p.loop == "attitude" else "position_observer"
             ctrl[name] = {**dict(ctrl.get(name, {})), "bandwidth": float(v)}
