@@ -51,6 +51,7 @@ import numpy as np
 HERE = Path(__file__).parent
 SCENARIO = HERE / "tune-case2-lagged.toml"
 PARAMS = ["controller.kp", "controller.kd", "controller.observer.bandwidth"]
+AXIS_PARAMS = [f"{p}[{i}]" for p in PARAMS for i in range(3)]  # 9: kp, kd, w0 of each axis
 VARY = {
     "airframe.body_mass": "scale_uniform:0.8,1.2",
     "airframe.body_inertia": "scale_uniform:0.8,1.2",
@@ -202,6 +203,7 @@ def _floor(sc: Any, ps: Any, n: int, seed: int, designs: dict[str, Any]) -> dict
     from morphquad.config.scenario import SensorNoise
     from morphquad.tuning import build_run_set, evaluate
 
+    n0 = sc.noise
     quiet = SensorNoise(0.0, 0.0, 0.0, 0.0)
     calm = eqx.tree_at(lambda d: d.pitch.amplitude, sc.disturbance, 0.0)
     cases = {
@@ -209,6 +211,12 @@ def _floor(sc: Any, ps: Any, n: int, seed: int, designs: dict[str, Any]) -> dict
         "no sensor noise": sc.replace(noise=quiet),
         "no disturbance": sc.replace(disturbance=calm),
         "neither": sc.replace(noise=quiet, disturbance=calm),
+        "no disturbance, position/velocity noise only": sc.replace(
+            disturbance=calm, noise=SensorNoise(n0.position, n0.velocity, 0.0, 0.0)
+        ),
+        "no disturbance, angle/rate noise only": sc.replace(
+            disturbance=calm, noise=SensorNoise(0.0, 0.0, n0.angle, n0.rate)
+        ),
     }
     out: dict[str, Any] = {}
     for case, variant in cases.items():
@@ -217,19 +225,19 @@ def _floor(sc: Any, ps: Any, n: int, seed: int, designs: dict[str, Any]) -> dict
     return out
 
 
-def _run_tune(args: Any, method: str, progress: Any) -> Any:
+def _run_tune(args: Any, method: str, progress: Any, params: Any = PARAMS, explore: int = 0) -> Any:
     from morphquad.tuning import tune
 
     return tune(
         SCENARIO,
-        PARAMS,
+        params,
         train=args.train,
         test=args.test,
         vary=VARY,
         iterations=args.iterations,
         objective="cvar95",
         method=method,
-        explore=args.explore,
+        explore=explore or args.explore,
         starts=args.starts,
         callback=progress,
     )
@@ -244,6 +252,10 @@ def main() -> None:
     ap.add_argument("--train", type=int, default=8)
     ap.add_argument("--test", type=int, default=32)
     ap.add_argument("--global-budget", type=int, default=600)
+    ap.add_argument(
+        "--axis-explore", type=int, default=64, help="exploration of the 9-gain per-axis tune"
+    )
+    ap.add_argument("--no-per-axis", action="store_true", help="skip the per-axis tune")
     ap.add_argument("--quick", action="store_true", help="a smoke test: 2+2 runs, tiny budgets")
     args = ap.parse_args()
     if args.quick:
@@ -322,9 +334,37 @@ def main() -> None:
         f"{jax.__version__} {jax.default_backend()}, float64; shared with other jobs (load above)",
     )
     name = "results_tune_quick" if args.quick else "results_tune"
+    _write(name, out)
+    if not args.no_per_axis:  # an extra row, written when it is done (no equal-budget rivals)
+        axis = _run_tune(args, "global", progress, AXIS_PARAMS, args.axis_explore)
+        row = _row(
+            "tune, per-axis (9 gains: kp, kd, w0 of roll, pitch, yaw)",
+            axis.test_tuned,
+            axis.figures_tuned,
+            axis.tuned,
+            res.test_start,
+        )
+        out["designs"].append(row)
+        out["per_axis"] = {
+            "params": AXIS_PARAMS,
+            "values": list(axis.tuned),
+            "explore": args.axis_explore,
+            "gradient_evaluations": axis.evaluations,
+            "forward_evaluations": axis.forward_evaluations,
+            "seconds": axis.seconds,
+            "train_objective": axis.train_tuned,
+            "history": axis.history,
+        }
+        out["best_ratio_any_search"] = max(r["p95_ratio_start_over_design"] for r in out["designs"])
+        out["total_seconds"] = time.perf_counter() - t_all
+        out["load_average_at_end"] = os.getloadavg()
+        _write(name, out)
+
+
+def _write(name: str, out: dict[str, Any]) -> None:
     (HERE / f"{name}.json").write_text(json.dumps(out, indent=2, default=float) + "\n")
     (HERE / f"{name}.md").write_text(_markdown(out))
-    print(_markdown(out))
+    print(_markdown(out), flush=True)
 
 
 def _scored_row(
@@ -417,6 +457,16 @@ def _markdown(out: dict[str, Any]) -> str:
             f"| {r['p95_ratio_start_over_design']:.2f} | {r['disk_margin']:.4f} | "
             f"{r['noise_gain']:.5g} | {h['failures']} |"
         )
+    if "per_axis" in out:
+        pa = out["per_axis"]
+        vals = ", ".join(f"{p} {v:.4g}" for p, v in zip(pa["params"], pa["values"], strict=True))
+        lines += [
+            "",
+            f"Per-axis row (its kp, kd, w0 columns are roll's): {vals}; {pa['forward_evaluations']}"
+            f" forward and {pa['gradient_evaluations']} gradient evaluations ({pa['explore']} "
+            f"explored) in {pa['seconds']:.0f} s, training objective "
+            f"{1e3 * pa['train_objective']:.3f} mrad.",
+        ]
     t = out["train_objective"]
     lines += [
         "",
