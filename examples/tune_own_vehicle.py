@@ -7,11 +7,12 @@
 2. Analyse the start design over the morph envelope (disk margins, noise-to-control gain).
 3. Tune ``kp``, ``kd`` and the observer bandwidth through the simulator over a Monte-Carlo set
    (mass, inertia, rotor lag, disturbance phase), the start's disk margin and noise-to-control
-   gain kept as constraints.
+   gain kept as constraints: ``tune``'s default search explores the bounds (32 simulated
+   designs), then refines the best two by projected gradient descent.
 4. Analyse the tuned design, write it as a scenario file and read it back.
 
 Run: ``python examples/tune_own_vehicle.py [--quick] [--out DIR]`` (``--quick``: 0.3 s flights,
-2 + 2 runs, 2 iterations: a smoke test of the steps, not a tuned design).
+2 + 2 runs, 4 explored designs, 2 iterations: a smoke test of the steps, not a tuned design).
 """
 
 from __future__ import annotations
@@ -64,7 +65,8 @@ def main(quick: bool = False, out: str | Path = "tune-out") -> dict[str, float]:
         objective="cvar95",
         train=2 if quick else 8,
         test=2 if quick else 16,
-        iterations=2 if quick else 15,
+        iterations=2 if quick else 20,
+        explore=4 if quick else 32,
     )
     print(res.table())
     print(f"tuned design: {worst(analyze(res.scenario))}")
