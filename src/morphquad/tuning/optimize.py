@@ -717,27 +717,20 @@ def tune(
     """Tune controller gains and observer bandwidths through the batched simulator.
 
     Args:
-        scenario: the start design: a :class:`~morphquad.sim.Scenario`, a scenario file or a
-            built-in name (a file or name can be written back: :meth:`TuneResult.write_scenario`).
-        params: tunable paths (:mod:`morphquad.tuning.params`), e.g. ``["controller.kp",
-            "controller.kd", "controller.observer.bandwidth"]``.
+        scenario: the start design: a :class:`~morphquad.sim.Scenario`, a file or a name.
+        params: tunable paths (:mod:`morphquad.tuning.params`), e.g. ``["controller.kp"]``.
         train: runs of the training set.
         test: runs of the held-out set.
         objective: ``"p95"``, ``"cvar95"`` or ``"mean"`` of the per-run RMS attitude error.
-        vary: Monte-Carlo distributions (as ``simulate_batch``'s); None: only the sensor noise
-            differs between runs.
-        iterations: Adam iterations in all, shared by the local starts (each one gradient
-            evaluation; a shortened step adds forward simulations).
-        method: ``"global"`` (default): simulate the start and ``explore`` feasible points of a
-            shifted Halton set over the log-box, then refine the best ``starts`` points at
-            least 15 % of the box apart; ``"local"``: refine the start only.
-        explore: feasible exploration points simulated (each one forward evaluation of the
-            training set; points that fail the loop constraints are not simulated).
-        starts: local searches, from the best distinct exploration points.
+        vary: Monte-Carlo distributions (as ``simulate_batch``'s); None: sensor noise only.
+        iterations: Adam iterations in all, shared by the local starts.
+        method: :data:`METHODS` (docs/tuning.md "The search"): ``"global"`` explores, then
+            refines the best ``starts``; ``"local"`` refines the start only.
+        explore: feasible exploration points simulated (a Halton set shifted by ``explore_seed``).
+        starts: local searches, from the best exploration points 15 % of the box apart.
         explore_seed: seed of the exploration set's random shift.
-        tolerance: a local search stops once ``patience`` iterations in a row lowered the
-            objective by less than this fraction (or found no step).
-        patience: see ``tolerance``.
+        tolerance: a relative decrease below it makes an iteration quiet (as no step does).
+        patience: quiet iterations in a row that end a local search.
         learning_rate: Adam's step in ``log(value)`` (0.1: about 10 % per iteration).
         weights: penalty weights (:data:`WEIGHTS`), default none.
         bounds: path -> ``(lower, upper)``; default a factor 10 around the start.
@@ -753,10 +746,8 @@ def tune(
         callback: called with each iteration's record.
 
     Returns:
-        The :class:`TuneResult`.
-
-    Raises:
-        ConfigError: a bad path, bound, objective, weight, seed or count, naming it.
+        The :class:`TuneResult`. Raises ConfigError: a bad path, bound, objective, weight,
+        seed or count, naming it.
     """
     source = None if isinstance(scenario, Scenario) else str(scenario)
     sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
@@ -765,27 +756,46 @@ def tune(
         objective, weights, iterations, train_seed, test_seed, n_shapes, learning_rate, gradient
     )
     plan = _check_plan(method, explore, starts, explore_seed, iterations)
-    rules = SearchRules(
-        lr,
-        check_int(max_backtracks, "max_backtracks", 0),
-        check_number(tolerance, "tolerance", POSITIVE),
-        check_int(patience, "patience", 1),
-    )
+    rules = _check_rules(lr, max_backtracks, tolerance, patience)
     t0 = time.perf_counter()
     runs = build_run_set(sc, check_int(train, "train", 1), train_seed, vary)
-    shapes = _shapes(sc, n_shapes)
+    prob = _problem(sc, ps, runs, (obj, w, gradient), n_shapes, min_disk_margin, max_noise_gain)
     z0 = np.log([p.start for p in ps])
-    fig0 = design_figures(sc, ps, np.exp(z0), shapes=shapes)
-    dm_min = _limit(min_disk_margin, fig0.disk_margin, "min_disk_margin", "min") - 1e-9
-    noise_max = _limit(max_noise_gain, fig0.noise_gain, "max_noise_gain", "max") * (1 + 1e-9)
-    noise0 = fig0.noise_gain if np.isfinite(fig0.noise_gain) and fig0.noise_gain > 0 else 1.0
-    prob = _Problem(sc, ps, runs, obj, w, gradient, shapes, dm_min, noise_max, noise0)
     lo, hi = np.log([p.lower for p in ps]), np.log([p.upper for p in ps])
     z, f, f0, history = search(prob, z0, lo, hi, plan, rules, callback)
     seconds = time.perf_counter() - t0
     res = _finish(sc, source, ps, obj, z0, z, history, prob, seconds, test, test_seed, vary)
     res.train_start, res.train_tuned, res.method = f0, f, plan["method"]
     return res
+
+
+def _problem(
+    sc: Scenario,
+    ps: tuple[TuneParam, ...],
+    runs: RunSet,
+    what: tuple[str, tuple[float, float, float], str],
+    n_shapes: int,
+    min_disk_margin: float | str | None,
+    max_noise_gain: float | str | None,
+) -> _Problem:
+    """The problem of :func:`tune`: constraints resolved against the start design's figures."""
+    shapes = _shapes(sc, n_shapes)
+    fig0 = design_figures(sc, ps, [p.start for p in ps], shapes=shapes)
+    dm_min = _limit(min_disk_margin, fig0.disk_margin, "min_disk_margin", "min") - 1e-9
+    noise_max = _limit(max_noise_gain, fig0.noise_gain, "max_noise_gain", "max") * (1 + 1e-9)
+    noise0 = fig0.noise_gain if np.isfinite(fig0.noise_gain) and fig0.noise_gain > 0 else 1.0
+    obj, w, gradient = what
+    return _Problem(sc, ps, runs, obj, w, gradient, shapes, dm_min, noise_max, noise0)
+
+
+def _check_rules(lr: float, backtracks: object, tol: object, patience: object) -> SearchRules:
+    """The local search's rules (ConfigError naming the option)."""
+    return SearchRules(
+        lr,
+        check_int(backtracks, "max_backtracks", 0),
+        check_number(tol, "tolerance", POSITIVE),
+        check_int(patience, "patience", 1),
+    )
 
 
 def _check_plan(
