@@ -6,11 +6,27 @@ compile into one XLA program, with no host round trip per step; Stable-Baselines
 PyTorch agents would step the env through Gymnasium from Python, one call per step (PureJaxRL,
 Lu et al., NeurIPS 2022, measured the difference). The algorithm is PPO-clip (Schulman et al.,
 arXiv 1707.06347, 2017) with GAE (Schulman et al., ICLR 2016), a Gaussian policy with a
-learned state-independent log std and separate policy and value MLPs.
+learned state-independent log std, separate policy and value MLPs, running observation
+normalisation and per-minibatch advantage normalisation.
+
+The policy's action (``--head``):
+
+* ``fold`` (default): 3 set-point offsets and ONE fold parameter ``f`` in [-1, 1]; the arm
+  commands are ``X + (f + 1) / 2 (S - X)``, between the X shape (45 deg) and the planner's
+  passage shape ``S`` (:func:`morphquad.envs.baseline.scripted_shape`). The env still gets its
+  7-vector (3 offsets, 4 arm commands through the servo model); the head is part of the policy.
+* ``free``: the env's 7 actions directly (4 independent arm commands).
+
+Curriculum (``--curriculum``, pure PPO still): the openings of the training episodes are
+widened by ``(1 - d)`` times (``--widen-width``, ``--widen-height``) and their offsets from the
+start shrunk by the factor ``d``; the difficulty ``d`` (traced, no recompilation) rises by
+``--curriculum-step`` whenever the training episodes' success rate over an update reaches
+``--curriculum-threshold``. Evaluation is always on the default task (``MorphGapParams()``: the
+issue's ranges), held-out keys (seed 2026), the deterministic mean action.
 
 Run: ``python examples/train_morphgap_ppo.py --minutes 15 --out runs/ppo`` (writes
 ``curve.csv``, ``curve.json`` and ``delay_stress.json``); ``--smoke`` runs a tiny
-configuration end to end.
+configuration end to end. The wall clock includes compilation and the periodic evaluations.
 """
 
 from __future__ import annotations
@@ -18,6 +34,8 @@ from __future__ import annotations
 import argparse
 import csv
 import json
+import os
+import sys
 import time
 import warnings
 from pathlib import Path
@@ -28,9 +46,11 @@ import jax
 import jax.numpy as jnp
 import optax
 
-from morphquad.envs import MorphGapParams, reset, step
+from morphquad.envs import MorphGapParams, RewardWeights, reset, step
 from morphquad.envs.baseline import ScriptedPolicy, scripted_policy, scripted_shape
+from morphquad.envs.core import observation, true_observation
 from morphquad.envs.evaluate import episode_outcomes, wilson_interval
+from morphquad.envs.params import X_SHAPE
 from morphquad.scalarize import FAST_COMPILE_OPTIONS
 
 warnings.filterwarnings("ignore", message=".*propellers overlap.*")  # the reference vehicle
@@ -40,38 +60,109 @@ HELD_OUT_SEED = 2026  # evaluation keys; training draws from --seed
 
 
 class Config(NamedTuple):
-    n_envs: int = 64
-    n_steps: int = 64  # rollout length per update (agent steps)
+    n_envs: int = 128
+    n_steps: int = 32  # rollout length per update (agent steps)
     epochs: int = 4
     minibatches: int = 4
     gamma: float = 0.99
     lam: float = 0.95
     clip: float = 0.2
-    lr: float = 3e-4
+    lr: float = 1e-3
     vf_coef: float = 0.5
     ent_coef: float = 0.0
     max_grad_norm: float = 0.5
     hidden: int = 64
+    init_log_std: float = -1.0
+    head: str = "fold"
     eval_episodes: int = 64
-    eval_every: int = 20  # updates
+    eval_every_s: float = 90.0  # wall clock between held-out evaluations
+    final_episodes: int = 500
+    curriculum: bool = False
+    widen_width: float = 0.15  # m added to the opening's width at difficulty 0
+    widen_height: float = 0.15  # m added to the opening's height at difficulty 0
+    curriculum_step: float = 0.1
+    curriculum_threshold: float = 0.6
+    shaping: float = 0.0  # weight of the potential-based off-axis shaping (1/m)
+    bc_updates: int = 0  # behaviour cloning of the scripted baseline first (0: pure PPO)
 
 
 class Agent(eqx.Module):
+    """Policy and value MLPs, the log std, and the observation normaliser's statistics.
+
+    ``obs_mean``/``obs_var`` are updated from each rollout (not by the optimiser: they enter
+    under ``stop_gradient``). ``shape`` is the passage shape of the fold head (rad, (4,)).
+    """
+
     pi: eqx.nn.MLP
     v: eqx.nn.MLP
     log_std: jax.Array
+    obs_mean: jax.Array
+    obs_var: jax.Array
+    obs_count: jax.Array
+    shape: jax.Array
+    arm_lo: jax.Array
+    arm_hi: jax.Array
+    head: str = eqx.field(static=True)
 
-    def __init__(self, obs_dim: int, act_dim: int, hidden: int, key: jax.Array) -> None:
+    def __init__(self, params: MorphGapParams, cfg: Config, key: jax.Array) -> None:
         k1, k2 = jax.random.split(key)
-        self.pi = eqx.nn.MLP(obs_dim, act_dim, hidden, 2, activation=jnp.tanh, key=k1)
-        self.v = eqx.nn.MLP(obs_dim, "scalar", hidden, 2, activation=jnp.tanh, key=k2)
-        self.log_std = jnp.full(act_dim, -0.7)
+        act_dim = 4 if cfg.head == "fold" else params.action_dim
+        d = params.obs_dim
+        pi = eqx.nn.MLP(d, act_dim, cfg.hidden, 2, activation=jnp.tanh, key=k1)
+        # a small last layer and no bias: the initial mean action is about 0 (hold position,
+        # half folded) and the exploration comes from the std (Andrychowicz et al., ICLR 2021);
+        # a random bias would be a constant set-point offset, a drift of up to 0.1 m/s
+        last = pi.layers[-1]
+        pi = eqx.tree_at(
+            lambda m: (m.layers[-1].weight, m.layers[-1].bias),
+            pi,
+            (0.01 * last.weight, jnp.zeros_like(last.bias)),
+        )
+        self.pi = pi
+        self.v = eqx.nn.MLP(d, "scalar", cfg.hidden, 2, activation=jnp.tanh, key=k2)
+        self.log_std = jnp.full(act_dim, cfg.init_log_std)
+        self.obs_mean = jnp.zeros(d)
+        self.obs_var = jnp.ones(d)
+        self.obs_count = jnp.asarray(1e-4)
+        self.shape = jnp.asarray(scripted_shape(params))
+        af = params.template.airframe
+        self.arm_lo, self.arm_hi = jnp.asarray(af.arm_min), jnp.asarray(af.arm_max)
+        self.head = cfg.head
+
+    def norm(self, obs: jax.Array) -> jax.Array:
+        m, var = jax.lax.stop_gradient((self.obs_mean, self.obs_var))
+        return jnp.clip((obs - m) / jnp.sqrt(var + 1e-8), -10.0, 10.0)
 
     def mean(self, obs: jax.Array) -> jax.Array:
-        return self.pi(obs)
+        return self.pi(self.norm(obs))
+
+    def value(self, obs: jax.Array) -> jax.Array:
+        return self.v(self.norm(obs))
+
+    def env_action(self, a: jax.Array) -> jax.Array:
+        """The env's action (7,) from the policy's (4,) (fold head) or (7,) (free head)."""
+        if self.head != "fold":
+            return a
+        s = 0.5 * (jnp.clip(a[3], -1.0, 1.0) + 1.0)
+        shape = jax.lax.stop_gradient(self.shape)
+        arms = X_SHAPE + s * (shape - X_SHAPE)
+        a_arm = 2.0 * (arms - self.arm_lo) / (self.arm_hi - self.arm_lo) - 1.0
+        return jnp.concatenate([a[:3], a_arm])
 
     def act(self, obs: jax.Array) -> jax.Array:  # deterministic, for evaluation
-        return jnp.clip(self.pi(obs), -1.0, 1.0)
+        return self.env_action(jnp.clip(self.mean(obs), -1.0, 1.0))
+
+
+def update_normaliser(agent: Agent, obs: jax.Array) -> Agent:
+    """Merge a batch of observations (..., obs_dim) into the running mean and variance."""
+    x = obs.reshape(-1, obs.shape[-1])
+    n, mb, vb = x.shape[0], x.mean(0), x.var(0)
+    c = agent.obs_count
+    tot = c + n
+    delta = mb - agent.obs_mean
+    mean = agent.obs_mean + delta * n / tot
+    var = (agent.obs_var * c + vb * n + delta**2 * c * n / tot) / tot
+    return eqx.tree_at(lambda a: (a.obs_mean, a.obs_var, a.obs_count), agent, (mean, var, tot))
 
 
 def log_prob(agent: Agent, obs: jax.Array, a: jax.Array) -> jax.Array:
@@ -88,27 +179,74 @@ class Batch(NamedTuple):
     done: jax.Array
     success: jax.Array
     ended: jax.Array
+    contact: jax.Array
+    crash: jax.Array
+
+
+def curriculum_reset(key: jax.Array, params: MorphGapParams, cfg: Config, d: jax.Array):
+    """:func:`reset` with the opening widened by ``(1 - d)`` and its offsets scaled by ``d``."""
+    obs, state = reset(key, params)
+    if not cfg.curriculum:
+        return obs, state
+    ep = state.episode
+    h = params.start_height
+    o = ep.opening
+    opening = jnp.stack([o[0], o[1] * d, (o[2] + h) * d - h])
+    ep = eqx.tree_at(
+        lambda e: (e.opening, e.goal, e.width, e.height),
+        ep,
+        (
+            opening,
+            opening + jnp.array([params.goal_distance, 0.0, 0.0], o.dtype),
+            ep.width + (1.0 - d) * cfg.widen_width,
+            ep.height + (1.0 - d) * cfg.widen_height,
+        ),
+    )
+    state = eqx.tree_at(lambda s: s.episode, state, ep)
+    now = true_observation(state)
+    state = eqx.tree_at(
+        lambda s: (s.buffer, s.goal_distance),
+        state,
+        (jnp.broadcast_to(now, state.buffer.shape), jnp.linalg.norm(now[16:19])),
+    )
+    return observation(state), state
+
+
+def off_axis(state) -> jax.Array:
+    """The CoG's distance from the opening's axis before the wall is crossed, 0 after (m).
+
+    The training shaping's potential is ``-shaping`` times it (Ng et al., ICML 1999: a
+    potential-based term ``gamma phi(s') - phi(s)`` leaves the optimal policies unchanged).
+    """
+    rel = state.sim.plant.pos_w - state.episode.opening
+    off = jnp.sqrt(rel[1] ** 2 + rel[2] ** 2 + 1e-12)
+    return jnp.where(state.crossed, 0.0, off)
 
 
 def make_rollout(params: MorphGapParams, cfg: Config):
     """One rollout of ``cfg.n_steps`` over ``cfg.n_envs`` envs, resetting an env where it ends."""
 
-    def env_step(agent, carry, key):
+    def env_step(agent, d, carry, key):
         obs, state = carry
         k_a, k_s, k_r = jax.random.split(key, 3)
         mu = jax.vmap(agent.mean)(obs)
         a = mu + jnp.exp(agent.log_std) * jax.random.normal(k_a, mu.shape)
         logp = jax.vmap(log_prob, in_axes=(None, 0, 0))(agent, obs, a)
-        val = jax.vmap(agent.v)(obs)
+        val = jax.vmap(agent.value)(obs)
         ks = jax.random.split(k_s, cfg.n_envs)
+        env_a = jax.vmap(agent.env_action)(a)
         obs2, state2, rew, term, trunc, info = jax.vmap(step, in_axes=(0, 0, 0, None))(
-            ks, state, a, params
+            ks, state, env_a, params
         )
         done = term | trunc
+        if cfg.shaping > 0.0:  # training only; the env's own reward is left as it is
+            phi0 = -cfg.shaping * jax.vmap(off_axis)(state)
+            phi1 = -cfg.shaping * jax.vmap(off_axis)(state2)
+            rew = rew + cfg.gamma * phi1 - phi0
         # a truncation bootstraps from the value of the state reached (it is not an end)
-        rew = rew + cfg.gamma * jnp.where(trunc & ~term, jax.vmap(agent.v)(obs2), 0.0)
-        obs_r, state_r = jax.vmap(reset, in_axes=(0, None))(
-            jax.random.split(k_r, cfg.n_envs), params
+        rew = rew + cfg.gamma * jnp.where(trunc & ~term, jax.vmap(agent.value)(obs2), 0.0)
+        obs_r, state_r = jax.vmap(curriculum_reset, in_axes=(0, None, None, None))(
+            jax.random.split(k_r, cfg.n_envs), params, cfg, d
         )
 
         def pick(x, y):
@@ -116,14 +254,16 @@ def make_rollout(params: MorphGapParams, cfg: Config):
 
         state2 = jax.tree_util.tree_map(pick, state_r, state2)
         obs2 = pick(obs_r, obs2)
-        batch = Batch(obs, a, logp, val, rew, term | trunc, info["success"], done)
+        batch = Batch(
+            obs, a, logp, val, rew, done, info["success"], done, info["contact"], info["crash"]
+        )
         return (obs2, state2), batch
 
-    def rollout(agent, obs, state, key):
+    def rollout(agent, d, obs, state, key):
         keys = jax.random.split(key, cfg.n_steps)
 
         def body(carry, k):
-            return env_step(agent, carry, k)
+            return env_step(agent, d, carry, k)
 
         (obs, state), batch = jax.lax.scan(body, (obs, state), keys)
         return obs, state, batch
@@ -153,7 +293,7 @@ def ppo_loss(agent: Agent, obs, act, logp_old, adv, ret, cfg: Config):
     ratio = jnp.exp(logp - logp_old)
     adv = (adv - adv.mean()) / (adv.std() + 1e-8)
     pg = -jnp.mean(jnp.minimum(ratio * adv, jnp.clip(ratio, 1 - cfg.clip, 1 + cfg.clip) * adv))
-    v = jax.vmap(agent.v)(obs)
+    v = jax.vmap(agent.value)(obs)
     vf = 0.5 * jnp.mean((v - ret) ** 2)
     ent = jnp.sum(agent.log_std + 0.5 * jnp.log(2 * jnp.pi * jnp.e))
     return pg + cfg.vf_coef * vf - cfg.ent_coef * ent
@@ -163,10 +303,10 @@ def make_update(params: MorphGapParams, cfg: Config, opt):
     rollout = make_rollout(params, cfg)
     grad = eqx.filter_value_and_grad(ppo_loss)
 
-    def update(agent, opt_state, obs, state, key):
+    def update(agent, opt_state, obs, state, key, d):
         k_roll, k_perm = jax.random.split(key)
-        obs, state, b = rollout(agent, obs, state, k_roll)
-        adv, ret = gae(b, jax.vmap(agent.v)(obs), cfg)
+        obs, state, b = rollout(agent, d, obs, state, k_roll)
+        adv, ret = gae(b, jax.vmap(agent.value)(obs), cfg)
         n = cfg.n_steps * cfg.n_envs
         flat = jax.tree_util.tree_map(
             lambda x: x.reshape((n,) + x.shape[2:]), (b.obs, b.act, b.logp, adv, ret)
@@ -189,12 +329,16 @@ def make_update(params: MorphGapParams, cfg: Config, opt):
         (arrays, opt_state), losses = jax.lax.scan(
             epoch, (arrays, opt_state), jax.random.split(k_perm, cfg.epochs)
         )
-        agent = eqx.combine(arrays, static)
+        agent = update_normaliser(eqx.combine(arrays, static), b.obs)
         stats = {
             "reward_per_step": b.rew.mean(),
             "episodes_ended": b.ended.sum(),
             "successes": b.success.sum(),
+            "contacts": b.contact.sum(),
+            "crashes": b.crash.sum(),
+            "fold_mean": jnp.mean(b.act[..., 3]) if cfg.head == "fold" else jnp.zeros(()),
             "loss": losses.mean(),
+            "mean_std": jnp.exp(agent.log_std).mean(),
         }
         return agent, opt_state, obs, state, stats
 
@@ -213,6 +357,7 @@ def success_of(evaluate, policy, n: int, delay=None) -> dict[str, Any]:
     out = jax.device_get(evaluate(policy, keys, None if delay is None else jnp.asarray(delay)))
     k = int(out["success"].sum())
     return {
+        "n": n,
         "success": k / n,
         "wilson95": wilson_interval(k, n),
         "contact": float(out["contact"].mean()),
@@ -221,42 +366,113 @@ def success_of(evaluate, policy, n: int, delay=None) -> dict[str, Any]:
     }
 
 
-def train(params: MorphGapParams, cfg: Config, minutes: float, seed: int, out: Path) -> dict:
+def behaviour_clone(agent: Agent, params: MorphGapParams, cfg: Config, key: jax.Array) -> Agent:
+    """Warm start (``--bc-updates N``, off by default): fit the policy's mean to the scripted
+    baseline's actions on one rollout of it (``cfg.n_envs`` episodes of the training task).
+
+    The fold head's target fold is +1 where the baseline commands its passage shape, -1 at the
+    X shape. N Adam steps of the mean-squared error on minibatches of 1024 samples.
+    """
+    pol = ScriptedPolicy(jnp.asarray(scripted_shape(params)))
+
+    def collect(key):
+        def one(k):
+            obs, state = curriculum_reset(k, params, cfg, jnp.asarray(1.0))
+
+            def body(c, i):
+                obs, state = c
+                a = scripted_policy(pol, obs, params)
+                obs2, state2, *_ = step(jax.random.fold_in(k, i), state, a, params)
+                return (obs2, state2), (obs, a)
+
+            _, out = jax.lax.scan(body, (obs, state), jnp.arange(params.max_episode_steps))
+            return out
+
+        return jax.vmap(one)(jax.random.split(key, cfg.n_envs))
+
+    k_c, k_fit = jax.random.split(key)
+    obs, act = jax.jit(collect)(k_c)
+    obs, act = obs.reshape(-1, obs.shape[-1]), act.reshape(-1, act.shape[-1])
+    if cfg.head == "fold":
+        folded = act[:, 3] < 2.0 * (X_SHAPE - agent.arm_lo) / (agent.arm_hi - agent.arm_lo) - 1.0
+        act = jnp.concatenate([act[:, :3], jnp.where(folded, 1.0, -1.0)[:, None]], axis=1)
+    agent = update_normaliser(agent, obs)
+    opt = optax.adam(1e-3)
+    arrays, static = eqx.partition(agent, eqx.is_array)
+    opt_state = opt.init(arrays)
+
+    def loss(arrays, o, a):
+        ag = eqx.combine(arrays, static)
+        return jnp.mean((jax.vmap(ag.mean)(o) - a) ** 2)
+
+    @jax.jit
+    def fit(arrays, opt_state, k):
+        def body(c, k):
+            arrays, opt_state = c
+            idx = jax.random.randint(k, (1024,), 0, obs.shape[0])
+            val, g = jax.value_and_grad(loss)(arrays, obs[idx], act[idx])
+            upd, opt_state = opt.update(g, opt_state, arrays)
+            return (optax.apply_updates(arrays, upd), opt_state), val
+
+        return jax.lax.scan(body, (arrays, opt_state), jax.random.split(k, cfg.bc_updates))
+
+    (arrays, _), losses = fit(arrays, opt_state, k_fit)
+    print(f"behaviour cloning: {obs.shape[0]} samples, MSE {float(losses[-1]):.4f}", flush=True)
+    return eqx.combine(arrays, static)
+
+
+def make_optimizer(cfg: Config):
+    return optax.chain(optax.clip_by_global_norm(cfg.max_grad_norm), optax.adam(cfg.lr, eps=1e-5))
+
+
+def train(
+    params: MorphGapParams, eval_params: MorphGapParams, cfg: Config, minutes: float, seed: int
+) -> dict:
+    """Train for ``minutes`` of wall clock (compilation and evaluations included)."""
+    t0 = time.perf_counter()
     key = jax.random.PRNGKey(seed)
     k_agent, k_env, key = jax.random.split(key, 3)
-    agent = Agent(params.obs_dim, params.action_dim, cfg.hidden, k_agent)
-    opt = optax.chain(optax.clip_by_global_norm(cfg.max_grad_norm), optax.adam(cfg.lr))
+    agent = Agent(params, cfg, k_agent)
+    if cfg.bc_updates > 0:
+        agent = behaviour_clone(agent, params, cfg, jax.random.fold_in(k_agent, 1))
+    opt = make_optimizer(cfg)
     opt_state = opt.init(eqx.filter(agent, eqx.is_array))
     update = make_update(params, cfg, opt)
-    evaluate = make_eval(params)
-    obs, state = jax.jit(jax.vmap(reset, in_axes=(0, None)))(
-        jax.random.split(k_env, cfg.n_envs), params
-    )
+    evaluate = make_eval(eval_params)
+    d = 0.0 if cfg.curriculum else 1.0
+    obs, state = jax.jit(
+        lambda k, d: jax.vmap(curriculum_reset, in_axes=(0, None, None, None))(k, params, cfg, d)
+    )(jax.random.split(k_env, cfg.n_envs), jnp.asarray(d))
     curve: list[dict[str, Any]] = []
-    t0 = time.perf_counter()
-    i = 0
+    i, last_eval = 0, -1e9
     while True:
         key, k = jax.random.split(key)
-        agent, opt_state, obs, state, stats = update(agent, opt_state, obs, state, k)
+        agent, opt_state, obs, state, stats = update(
+            agent, opt_state, obs, state, k, jnp.asarray(d)
+        )
         i += 1
         row = {k2: float(v) for k2, v in jax.device_get(stats).items()}
-        row.update(
-            update=i, env_steps=i * cfg.n_steps * cfg.n_envs, wall_s=time.perf_counter() - t0
-        )
-        last = time.perf_counter() - t0 > 60 * minutes
-        if i % cfg.eval_every == 0 or last or i == 1:
+        rate = row["successes"] / max(row["episodes_ended"], 1.0)
+        row.update(update=i, env_steps=i * cfg.n_steps * cfg.n_envs, difficulty=d)
+        row.update(train_success=rate, load1=os.getloadavg()[0])
+        if cfg.curriculum and row["episodes_ended"] >= 8 and rate >= cfg.curriculum_threshold:
+            d = min(1.0, d + cfg.curriculum_step)
+        wall = time.perf_counter() - t0
+        last = wall > 60 * minutes
+        if wall - last_eval >= cfg.eval_every_s or last:
             ev = success_of(evaluate, agent.act, cfg.eval_episodes)
-            row.update(
-                eval_success=ev["success"],
-                eval_contact=ev["contact"],
-                eval_crash=ev["crash"],
-                eval_timeout=ev["timeout"],
-            )
+            last_eval = time.perf_counter() - t0
+            row.update({f"eval_{k2}": ev[k2] for k2 in ("success", "contact", "crash", "timeout")})
             print(
-                f"update {i:4d} steps {row['env_steps']:8d} {row['wall_s']:6.0f} s  "
-                f"reward/step {row['reward_per_step']:+.3f}  held-out success {ev['success']:.2f}",
+                f"update {i:4d} steps {row['env_steps']:8d} {wall:6.0f} s  d {d:.2f}  "
+                f"reward/step {row['reward_per_step']:+.3f}  train success {rate:.2f} "
+                f"(ended {row['episodes_ended']:.0f}, contacts {row['contacts']:.0f}, "
+                f"crashes {row['crashes']:.0f}, fold {row['fold_mean']:+.2f})  "
+                f"held-out success {ev['success']:.2f} (contact {ev['contact']:.2f}, "
+                f"crash {ev['crash']:.2f})  load {row['load1']:.1f}",
                 flush=True,
             )
+        row["wall_s"] = time.perf_counter() - t0
         curve.append(row)
         if last:
             break
@@ -300,34 +516,80 @@ def write(out: Path, curve: list[dict[str, Any]], stress: list[dict[str, Any]], 
     )
 
 
-def main(argv: list[str] | None = None) -> dict:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+def parse(argv: list[str] | None) -> argparse.Namespace:
+    ap = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
     ap.add_argument("--minutes", type=float, default=15.0, help="training budget (wall clock)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", type=Path, default=Path("runs/morphgap_ppo"))
     ap.add_argument("--stress-episodes", type=int, default=200)
+    ap.add_argument("--x64", action="store_true", help="float64 (jax_enable_x64)")
+    ap.add_argument("--train-substeps", type=int, default=None, help="RK4 substeps in training")
+    ap.add_argument(
+        "--reward",
+        type=float,
+        nargs=5,
+        default=None,
+        metavar=("PROGRESS", "ALIGNMENT", "RATE", "SUCCESS", "CRASH"),
+        help="training reward weights (RewardWeights); evaluation counts successes only",
+    )
     ap.add_argument("--smoke", action="store_true", help="a tiny run end to end")
-    args = ap.parse_args(argv)
-    cfg = Config()
-    params = MorphGapParams()
-    stress_n = args.stress_episodes
+    for f, default in Config._field_defaults.items():
+        name = "--" + f.replace("_", "-")
+        if isinstance(default, bool):
+            ap.add_argument(name, action="store_true", default=default)
+        elif f != "head":
+            ap.add_argument(name, type=type(default), default=default)
+    ap.add_argument("--head", choices=("fold", "free"), default=Config().head)
+    return ap.parse_args(argv)
+
+
+def main(argv: list[str] | None = None) -> dict:
+    args = parse(argv)
+    if args.x64:
+        jax.config.update("jax_enable_x64", True)
+    cfg = Config(**{f: getattr(args, f) for f in Config._fields})
+    eval_params = MorphGapParams()
+    train_kw: dict[str, Any] = {}
+    if args.train_substeps is not None:
+        train_kw["physics_substeps"] = args.train_substeps
+    if args.reward is not None:
+        train_kw["reward"] = RewardWeights(*args.reward)
+    stress_n, minutes = args.stress_episodes, args.minutes
     if args.smoke:
-        cfg = cfg._replace(n_envs=4, n_steps=4, epochs=1, minibatches=1, eval_episodes=2)
-        params = MorphGapParams(max_episode_steps=8)
-        args.minutes, stress_n = 0.0, 2
+        cfg = cfg._replace(
+            n_envs=4, n_steps=4, epochs=1, minibatches=1, eval_episodes=2, final_episodes=2
+        )
+        eval_params = MorphGapParams(max_episode_steps=8)
+        train_kw["max_episode_steps"] = 8
+        minutes, stress_n = 0.0, 2
+    params = MorphGapParams(**{**_kwargs_of(eval_params), **train_kw})
     t0 = time.perf_counter()
-    res = train(params, cfg, args.minutes, args.seed, args.out)
-    stress = delay_stress(params, res["agent"], res["evaluate"], stress_n)
+    res = train(params, eval_params, cfg, minutes, args.seed)
+    train_s = time.perf_counter() - t0
+    final = success_of(res["evaluate"], res["agent"].act, cfg.final_episodes)
+    print(f"final held-out success {final['success']:.3f} {final['wilson95']}", flush=True)
+    stress = delay_stress(eval_params, res["agent"], res["evaluate"], stress_n)
     meta = {
         "config": cfg._asdict(),
-        "minutes": args.minutes,
+        "argv": sys.argv[1:] if argv is None else argv,
+        "minutes": minutes,
         "seed": args.seed,
         "held_out_seed": HELD_OUT_SEED,
         "x64": bool(jax.config.read("jax_enable_x64")),
+        "train_overrides": {k: str(v) for k, v in train_kw.items()},
+        "train_wall_s": train_s,
+        "final_held_out": final,
+        "load_avg_end": os.getloadavg(),
         "total_wall_s": time.perf_counter() - t0,
     }
     write(args.out, res["curve"], stress, meta)
-    return {"curve": res["curve"], "stress": stress, "meta": meta}
+    eqx.tree_serialise_leaves(args.out / "agent.eqx", res["agent"])
+    return {"curve": res["curve"], "stress": stress, "meta": meta, "final": final}
+
+
+def _kwargs_of(p: MorphGapParams) -> dict[str, Any]:
+    """The fields of ``p`` that its constructor takes (all but the built template)."""
+    return {f: getattr(p, f) for f in p.__dataclass_fields__ if f != "template"}
 
 
 if __name__ == "__main__":
