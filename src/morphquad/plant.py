@@ -31,7 +31,7 @@ angle accelerations.
 
 from __future__ import annotations
 
-from typing import Literal, cast
+from typing import Any, Literal, cast
 
 import equinox as eqx
 import jax
@@ -248,8 +248,10 @@ def rk4_step(
     set to the (already limited) commands at the start of the step. ``k1``, if given, is
     ``dynamics`` at that start state (the simulator computes it anyway for its log).
 
-    The arm rates are held over the step, so stages 2 and 3 see the same arm angles
-    ``theta + dt/2 theta'``: their :class:`Geometry` is computed once.
+    Stages 2 to 4 run as one loop (:func:`jax.lax.scan` of three steps, the same operations
+    in the same order): XLA then compiles one copy of the dynamics instead of three, which
+    took a third of the Monte-Carlo batch's compilation (docs/decisions.md, "Closed-loop
+    compile and throughput").
     """
     no_lag = ~(airframe.rotor_time_constant > 0)
     state = eqx.tree_at(
@@ -261,12 +263,19 @@ def rk4_step(
 
     if k1 is None:
         k1 = f(state)
-    s2 = _axpy(dt / 2, k1, state)
-    geo_mid = geometry(airframe, s2.arm_angle, inp.arm_rate, options)
-    k2 = f(s2, geo_mid)
-    k3 = f(_axpy(dt / 2, k2, state), geo_mid)
-    k4 = f(_axpy(dt, k3, state))
-    incr = jax.tree_util.tree_map(lambda a, b, c, d: (a + 2 * b + 2 * c + d) / 6, k1, k2, k3, k4)
+    dtype = state.pos_w.dtype
+    # stage i: k_i = f(state + c_i k_(i-1)); the sum k1 + 2 k2 + 2 k3 + k4 in that order
+    coeffs = jnp.stack(
+        [jnp.asarray([dt / 2, dt / 2, dt], dtype), jnp.asarray([2.0, 2.0, 1.0], dtype)], -1
+    )
+
+    def stage(carry: tuple[PlantState, PlantState], cw: Array) -> tuple[Any, None]:
+        k_prev, acc = carry
+        k = f(_axpy(cw[0], k_prev, state))
+        return (k, jax.tree_util.tree_map(lambda a, b: a + cw[1] * b, acc, k)), None
+
+    (_, total), _ = jax.lax.scan(stage, (k1, k1), coeffs)
+    incr = jax.tree_util.tree_map(lambda a: a / 6, total)
     new = _axpy(dt, incr, state)
     return cast("PlantState", eqx.tree_at(lambda s: s.quat_wb, new, quat_normalize(new.quat_wb)))
 

@@ -349,7 +349,8 @@ def _physics(
         clr = log.clearance_min if log.clearance_min is not None else least
         return (sim, jnp.where(alive, jnp.minimum(least, clr), least)), None
 
-    inf = jnp.asarray(jnp.inf, state.goal_distance.dtype)
+    # as batched as the state under vmap: the scan's batching rule then batches the body once
+    inf = jnp.full_like(state.goal_distance, jnp.inf)
     (sim, least), _ = jax.lax.scan(body, (state.sim, inf), jnp.arange(n))
     return sim, least
 

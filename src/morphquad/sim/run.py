@@ -189,6 +189,23 @@ def sample_step(
     return _sample(stages, model, wind_w, key, carry, k)
 
 
+def _as_batched_as(tree: Any, key: Array) -> Any:
+    """``tree`` unchanged (bit for bit), each leaf batched wherever ``key`` is under ``jax.vmap``.
+
+    ``select(p, x, x)`` with ``p`` computed from ``key`` is ``x``; XLA removes it. Under
+    ``vmap`` it makes the scan's initial carry batched from the start, so that the scan's
+    batching rule batches the body once: with a partly unbatched carry it batches the body
+    again each time a carry leaf turns out batched (each pass a full re-trace of the sample).
+    """
+    data = jnp.asarray(
+        jax.random.key_data(key) if jnp.issubdtype(key.dtype, jax.dtypes.prng_key) else key
+    )
+    p = jnp.all(data == data)
+    return jax.tree_util.tree_map(
+        lambda x: jax.lax.select(jnp.broadcast_to(p, jnp.shape(x)), x, x), tree
+    )
+
+
 def run_model(
     model: SimModel,
     key: Array,
@@ -219,7 +236,7 @@ def run_model(
     wind_w = None
     if model.wind is not None:
         wind_w = wind_series(model.wind, k_wind, model.dt, model.n_steps)
-    carry0 = _start(model, k_noise, stages)
+    carry0 = _as_batched_as(_start(model, k_noise, stages), k_noise)
     steps = jnp.arange(model.n_steps)
 
     def sample(carry: _Carry, k: Array) -> tuple[_Carry, SimLog, Array]:
@@ -234,7 +251,8 @@ def run_model(
             with jax.named_scope("accumulate"):
                 return (new_carry, acc.update(c[1], log, alive)), None
 
-        (final, acc_final), _ = scan(acc_body, (carry0, acc.init(model)), steps)
+        acc0 = _as_batched_as(acc.init(model), k_noise)
+        (final, acc_final), _ = scan(acc_body, (carry0, acc0), steps)
         return acc_final, final.status, final.step_end
 
     def body(carry: _Carry, k: Array) -> tuple[_Carry, Any]:
