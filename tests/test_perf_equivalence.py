@@ -1,6 +1,5 @@
 """The compile- and throughput-driven rewrites of issue 15 compute what the plain code computes.
 
-- :func:`morphquad.sim.collision._nearest` returns the indices of ``jax.lax.top_k``;
 - :func:`morphquad.plant.rk4_step` (stages 2 to 4 as a loop) equals the classical RK4 step
   written out stage by stage, in value and in ``jax.grad``;
 - the Monte-Carlo batch compiled with :data:`morphquad.scalarize.FAST_COMPILE_OPTIONS` gives
@@ -21,25 +20,6 @@ import pytest
 import morphquad as mq
 from morphquad import plant
 from morphquad.frames import quat_normalize
-from morphquad.sim.collision import _nearest
-
-
-@pytest.mark.parametrize("dtype", [jnp.float32, jnp.float64])
-def test_nearest_gives_the_indices_of_top_k(dtype: jnp.dtype) -> None:
-    # Reference: jax.lax.top_k on the negated bounds (the code it replaces); rows with ties,
-    # signed zeros and infinities, as the bounds can hold.
-    rng = np.random.default_rng(0)
-    for trial in range(300):
-        n_pieces = int(rng.integers(1, 7))
-        b = rng.normal(size=(9, n_pieces)).round(int(rng.integers(0, 3)))
-        if trial % 5 == 0:
-            b[rng.random(b.shape) < 0.3] = np.inf
-        if trial % 7 == 0:
-            b[rng.random(b.shape) < 0.3] = -0.0
-        bound = jnp.asarray(b, dtype)
-        n = min(2, n_pieces)
-        ref = jax.lax.top_k(-bound, n)[1]
-        np.testing.assert_array_equal(np.asarray(_nearest(bound, n)), np.asarray(ref))
 
 
 def _rk4_unrolled(

@@ -146,7 +146,7 @@ def _refine(parts: Parts, center: Array, rot: Array, half: Array, bound: Array) 
     """``bound`` with each part's :data:`REFINED_PIECES` nearest pieces made exact (m)."""
     k = parts.disc_center.shape[0]
     n_ref = min(REFINED_PIECES, center.shape[0])
-    idx = _nearest(_sg(bound), n_ref)  # (2 k + 1, n_ref)
+    _, idx = jax.lax.top_k(-_sg(bound), n_ref)  # (2 k + 1, n_ref)
     c, r, h = center[idx], rot[idx], half[idx]
     d_disc = disc_box_distance(
         parts.disc_center[:, None, :],
@@ -181,26 +181,6 @@ def _refine(parts: Parts, center: Array, rot: Array, half: Array, bound: Array) 
     # the exact value is never below the bound; the maximum keeps a lower bound if rounding
     # of the search ever put it a hair under
     return bound.at[rows, idx].set(jnp.maximum(exact, bound[rows, idx]))
-
-
-def _nearest(bound: Array, n: int) -> Array:
-    """Column indices of the ``n`` least entries of each row of ``bound``, least first, int32.
-
-    The indices of ``jax.lax.top_k(-bound, n)`` (ties: the lower index first), from each
-    entry's rank among its row. In float32 XLA's CPU back end lowers ``top_k`` to a library
-    call, and a conditional branch holding one made every step of a vmapped batch about twice
-    as slow even where the branch was not taken (in float64 it lowers to a sort, which costs
-    nothing untaken).
-    """
-    cols = jnp.arange(bound.shape[-1])
-    b_i, b_j = bound[..., None, :], bound[..., :, None]  # [..., j, i]: is entry i before j?
-    neg = jnp.signbit(bound)
-    n_i, n_j = neg[..., None, :], neg[..., :, None]
-    # total order as top_k's: -0 before +0, then the lower index
-    tie = (b_i == b_j) & ((n_i & ~n_j) | ((n_i == n_j) & (cols[None, :] < cols[:, None])))
-    before = (b_i < b_j) | tie
-    rank = jnp.sum(before, -1)  # rank[..., j]: entries ordered before entry j
-    return jnp.stack([jnp.argmax(rank == r, -1) for r in range(n)], -1).astype(jnp.int32)
 
 
 _Args = tuple[Parts, Array, Array, Array, Array]
