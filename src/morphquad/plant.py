@@ -249,9 +249,9 @@ def rk4_step(
     ``dynamics`` at that start state (the simulator computes it anyway for its log).
 
     Stages 2 to 4 run as one loop (:func:`jax.lax.scan` of three steps, the same operations
-    in the same order): XLA then compiles one copy of the dynamics instead of three, which
-    took a third of the Monte-Carlo batch's compilation (docs/decisions.md, "Closed-loop
-    compile and throughput").
+    in the same order): XLA then compiles one copy of the dynamics instead of three, a
+    quarter less of XLA's time on the Monte-Carlo batch (docs/decisions.md, "Closed-loop
+    compile and throughput (issue 15)").
     """
     no_lag = ~(airframe.rotor_time_constant > 0)
     state = eqx.tree_at(
