@@ -182,6 +182,26 @@ def test_per_axis_values_build_a_design_and_a_file(tmp_path):
     assert back.controller.axes == design.controller.axes
 
 
+def test_design_figures_per_axis_are_the_analysis_figures_of_each_axis():
+    from morphquad.analysis import analyze, envelope_shapes
+    from morphquad.tuning import design_figures
+
+    sc = mq.load_scenario("paper-case2")
+    ps = parse_params(sc, ATT)
+    shapes = envelope_shapes(sc, 5)
+    fig = design_figures(sc, ps, [100.0, 20.0, 50.0], shapes=shapes)
+    # expected: an independent analyze of the same design (the scenario's own gains)
+    env = analyze(sc, arm_angles=shapes)
+    dm, noise = env.field("disk_margin"), env.field("noise_to_control")
+    assert fig.axis_disk_margin == tuple(float(x) for x in dm.min(axis=0))
+    assert fig.axis_noise_gain == tuple(float(x) for x in noise.max(axis=0))
+    assert fig.disk_margin == min(fig.axis_disk_margin)
+    # with b_mode = "inertia" the three axes' loops are the same at equal gains (b / b0 = 1):
+    # the minimum over the axes is a tie, which is why the tuner constrains each axis
+    # (rtol 1e-9: the same loop built from each axis's inertia, equal up to rounding)
+    np.testing.assert_allclose(fig.axis_disk_margin, fig.axis_disk_margin[0], rtol=1e-9)
+
+
 def test_tune_checks_options_before_simulating():
     with pytest.raises(ConfigError, match="test_seed.*other than train_seed"):
         tune("paper-case2", ["controller.kp"], train_seed=3, test_seed=3)
@@ -329,3 +349,40 @@ def test_cli_tune_writes_the_design_and_the_report(tiny, tmp_path, capsys):
     # the file holds the reported values (exact: repr of a float)
     assert [tuned.kp, tuned.kd] == [p["tuned"] for p in report["params"]]
     assert report["test"]["seed"] == 2 and report["train"]["seed"] == 1
+
+
+@pytest.mark.slow  # compile-heavy (the README's test command stays under 5 min)
+def test_per_axis_tune_from_the_paper_gains_takes_feasible_steps():
+    # kp, kd, w0 of each axis (9 values) from the paper's gains, where the three axes' loop
+    # figures tie: every step used to fail the constraints (the tied minimum over the axes has
+    # no derivative); with one constraint per axis the search must move and stay feasible
+    from morphquad.analysis import analyze, envelope_shapes
+
+    sc = mq.load_scenario("paper-case2")
+    sc = sc.replace(duration=0.6)
+    axis_params = [f"{p}[{i}]" for p in ATT for i in range(3)]
+    res = tune(sc, axis_params, train=2, test=2, vary=VARY, method="local", iterations=2)
+    steps = [r for r in res.history if r.get("phase") == "local" and r["iteration"] > 0]
+    assert any(r["accepted"] for r in steps)
+    # feasibility by an independent analyze of the tuned scenario at the constraint's shapes;
+    # expected bounds: the start design's own figures (the defaults "no worse than the start")
+    shapes = envelope_shapes(sc, 11)
+    before, after = analyze(sc, arm_angles=shapes), analyze(res.scenario, arm_angles=shapes)
+    assert np.all(after.field("stable"))
+    # 1e-9: the tuner's own slack on the start's figures (tune() loosens each bound by it)
+    assert after.field("disk_margin").min() >= before.field("disk_margin").min() - 1e-9
+    noise_max = before.field("noise_to_control").max() * (1 + 1e-9)
+    assert after.field("noise_to_control").max() <= noise_max
+
+    # the objective by an independent simulate_batch of the training runs (seed 1, the same
+    # vary): CVaR95 of 2 runs is the worse run's RMS attitude error
+    def cvar(design):
+        b = mq.montecarlo.simulate_batch(design, 2, seed=1, vary=VARY, summary_only=True)
+        assert np.all(b.ok)
+        return float(np.max(b.metrics["att_rmse"]))
+
+    start, tuned = cvar(sc), cvar(res.scenario)
+    assert tuned <= start
+    # rel 1e-9: the tuner's objective is the same quantity, accumulated by its own code
+    assert res.train_start == pytest.approx(start, rel=1e-9)
+    assert res.train_tuned == pytest.approx(tuned, rel=1e-9)

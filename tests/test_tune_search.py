@@ -134,3 +134,19 @@ def test_search_refuses_an_infeasible_start():
     prob = Analytic()
     with pytest.raises(ConfigError, match="start design that meets the constraints"):
         search(prob, np.array([1.9, 0.0]), LO, HI, PLAN, RULES)
+
+
+def test_tied_values_share_an_exploration_coordinate():
+    # ties [0, 0]: both values are per-axis values of one quantity; every explored point then
+    # lies on the box's diagonal (exact: the same Halton coordinate scaled into equal bounds)
+    prob = Analytic()
+    plan = {**PLAN, "method": "global", "iterations": 0, "ties": [0, 0]}
+    search(prob, A.copy(), LO, HI, plan, RULES)
+    explored = prob.simulated[1:]  # the start, then the exploration points
+    assert len(explored) == 16
+    for z in explored:
+        assert z[0] == z[1]
+    # without ties, the same seed spreads the points off the diagonal
+    free = Analytic()
+    search(free, A.copy(), LO, HI, {**PLAN, "iterations": 0}, RULES)
+    assert any(z[0] != z[1] for z in free.simulated[1:])

@@ -30,11 +30,20 @@ class DesignFigures:
         disk_margin: the least disk margin (0 where a loop is unstable or cannot be built).
         noise_gain: the largest noise-to-control gain (rad/s^2 per rad; inf if unbuildable).
         stable: every analysed loop stable.
+        axis_disk_margin: the least disk margin of each analysed axis over the shapes (roll,
+            pitch, yaw); empty where the design cannot be built.
+        axis_noise_gain: the largest noise-to-control gain of each axis (rad/s^2 per rad).
+
+    The per-axis figures are the tuner's constraints: each axis's loop depends only on that
+    axis's gains, so one constraint per axis is smooth where the overall minimum is not (at
+    equal gains the three axes tie, and a minimum of tied figures has no derivative).
     """
 
     disk_margin: float
     noise_gain: float
     stable: bool
+    axis_disk_margin: tuple[float, ...] = ()
+    axis_noise_gain: tuple[float, ...] = ()
 
 
 def design_figures(
@@ -66,4 +75,10 @@ def design_figures(
     stable = env.field("stable").astype(bool)
     dm = np.where(stable, env.field("disk_margin"), 0.0)
     noise = env.field("noise_to_control")
-    return DesignFigures(float(np.min(dm)), float(np.max(noise)), bool(np.all(stable)))
+    return DesignFigures(
+        float(np.min(dm)),
+        float(np.max(noise)),
+        bool(np.all(stable)),
+        tuple(float(x) for x in np.min(dm, axis=0)),
+        tuple(float(x) for x in np.max(noise, axis=0)),
+    )

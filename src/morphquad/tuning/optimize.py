@@ -330,30 +330,44 @@ class _Problem:
         return w * fig.noise_gain / self.noise_start, grad
 
     def constraints(self, fig: DesignFigures) -> np.ndarray:
-        """The constraints as ``c <= 0``: log ratios of noise gain and disk margin to their bounds."""
+        """The constraints as ``c <= 0``: log ratios of each axis's figures to their bounds.
+
+        One noise-gain and one disk-margin constraint per analysed axis (the axis's worst shape),
+        not the worst over the axes: at equal gains the axes tie, and the minimum of tied
+        figures is not differentiable (a forward difference of it sees only the axis that
+        worsens, so a step that lowers another axis's margin looks free). A design that cannot
+        be built has no per-axis figures and gets its overall ones.
+        """
+        dms = fig.axis_disk_margin or (fig.disk_margin,)
+        noises = fig.axis_noise_gain or (fig.noise_gain,)
         c = []
         if np.isfinite(self.max_noise_gain):
-            c.append(np.log(max(fig.noise_gain, 1e-300) / self.max_noise_gain))
+            c += [np.log(max(n, 1e-300) / self.max_noise_gain) for n in noises]
         if self.min_disk_margin > 0:
-            c.append(np.log(self.min_disk_margin / max(fig.disk_margin, 1e-300)))
+            c += [np.log(self.min_disk_margin / max(d, 1e-300)) for d in dms]
         return np.asarray(c, float)
 
     def project(self, z: np.ndarray, step: np.ndarray, fig: DesignFigures) -> np.ndarray:
         """The step nearest to ``step`` that keeps the linearised near-active constraints.
 
-        The constraints within 5 % of their bound are linearised by forward differences in
-        ``z`` (step 1e-3), and the step is projected exactly (a least-distance problem over the
-        active sets of at most two constraints) onto ``c + J s <= -1e-3``: 0.1 % inside.
+        The constraints within 5 % of their bound (per axis, :meth:`constraints`) are
+        linearised by forward differences in ``z`` (step 1e-3), and the step is projected
+        exactly (a least-distance problem over every active set) onto ``c + J s <= -1e-3``:
+        0.1 % inside.
         """
         c = self.constraints(fig)
-        if c.size == 0 or np.all(c < -0.05):
+        near = np.flatnonzero(c >= -0.05)
+        if near.size == 0:
             return step
-        h, jac = 1e-3, np.zeros((c.size, z.size))
+        h, jac = 1e-3, np.zeros((near.size, z.size))
         for i in range(z.size):
             e = np.zeros_like(z)
             e[i] = h
-            jac[:, i] = (self.constraints(self.figures(z + e)) - c) / h
-        return _least_distance(step, jac, -1e-3 - c)
+            ci = self.constraints(self.figures(z + e))
+            jac[:, i] = (ci[near] - c[near]) / h if ci.size == c.size else np.inf
+        if not np.all(np.isfinite(jac)):
+            return np.zeros_like(step)  # a neighbour cannot be built: no linearisation
+        return _least_distance(step, jac, -1e-3 - c[near])
 
     def evaluate(self, z: np.ndarray, fig: DesignFigures) -> tuple[float, np.ndarray, bool]:
         """Objective, gradient (in ``z``) and whether every training run succeeded."""
@@ -561,15 +575,27 @@ def halton(n: int, dim: int, seed: int = 0) -> np.ndarray:
 
 
 def _explore(
-    prob: SearchProblem, z0: np.ndarray, lo: np.ndarray, hi: np.ndarray, n: int, seed: int
+    prob: SearchProblem,
+    z0: np.ndarray,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    n: int,
+    seed: int,
+    ties: Sequence[int] | None = None,
 ) -> list[tuple[float, np.ndarray, Any]]:
     """Simulate the start and ``n`` feasible points of a shifted Halton set over the box.
 
-    Points that fail the loop constraints are skipped before any simulation (at most ``50 n``
-    points are drawn). Returns every feasible point whose runs all succeeded as
+    ``ties[i]`` names the Halton coordinate of value ``i`` (default: its own): values with the
+    same tie share one coordinate (the per-axis values of one quantity: the exploration then
+    covers the designs whose axes are at the same place in their bounds, which are as often
+    feasible as a shared tune's, where independent axes would need every axis feasible at
+    once). Points that fail the loop constraints are skipped before any simulation (at most
+    ``50 n`` points are drawn). Returns every feasible point whose runs all succeeded as
     ``(objective, z, figures)``, best first.
     """
-    cands = [z0, *(lo + (hi - lo) * halton(max(50 * n, 1), z0.size, seed))]
+    cols = np.arange(z0.size) if ties is None else np.unique(ties, return_inverse=True)[1]
+    unit = halton(max(50 * n, 1), int(cols.max()) + 1, seed)[:, cols]
+    cands = [z0, *(lo + (hi - lo) * unit)]
     found, simulated = [], 0
     for i, z in enumerate(cands):
         if i > 0 and simulated >= n:
@@ -621,7 +647,8 @@ def search(
         hi: its upper corner, ``(d,)``.
         plan: ``method`` (:data:`METHODS`), ``explore`` (feasible exploration points),
             ``starts`` (local searches), ``seed`` (the exploration's shift), ``iterations``
-            (local iterations in all).
+            (local iterations in all), optionally ``ties`` (``(d,)`` ints: values with equal
+            ties share an exploration coordinate, see :func:`_explore`).
         rules: the local search's :class:`SearchRules`.
         callback: called with each local iteration's record.
 
@@ -636,7 +663,7 @@ def search(
     t0 = time.perf_counter()
     z0 = np.clip(z0, lo, hi)
     n = plan["explore"] if plan["method"] == "global" else 0
-    found = _explore(prob, z0, lo, hi, n, plan["seed"])
+    found = _explore(prob, z0, lo, hi, n, plan["seed"], plan.get("ties"))
     start = next((t for t in found if np.array_equal(t[1], z0)), None)
     if start is None:
         raise ConfigError(
@@ -755,7 +782,7 @@ def tune(
     obj, w, lr = _check_options(
         objective, weights, iterations, train_seed, test_seed, n_shapes, learning_rate, gradient
     )
-    plan = _check_plan(method, explore, starts, explore_seed, iterations)
+    plan = {**_check_plan(method, explore, starts, explore_seed, iterations), "ties": _ties(ps)}
     rules = _check_rules(lr, max_backtracks, tolerance, patience)
     t0 = time.perf_counter()
     runs = build_run_set(sc, check_int(train, "train", 1), train_seed, vary)
@@ -786,6 +813,16 @@ def _problem(
     noise0 = fig0.noise_gain if np.isfinite(fig0.noise_gain) and fig0.noise_gain > 0 else 1.0
     obj, w, gradient = what
     return _Problem(sc, ps, runs, obj, w, gradient, shapes, dm_min, noise_max, noise0)
+
+
+def _ties(ps: Sequence[TuneParam]) -> list[int]:
+    """Exploration ties: one Halton coordinate per quantity.
+
+    The per-axis values of one quantity (``controller.kp[0]``, ``controller.kp[1]``, ...)
+    share a coordinate; every other value has its own.
+    """
+    keys = [p.base for p in ps]
+    return [keys.index(k) for k in keys]
 
 
 def _check_rules(lr: float, backtracks: object, tol: object, patience: object) -> SearchRules:
