@@ -1,7 +1,14 @@
 """Gain-tuning benchmark (not a test): writes benchmarks/results_tune.json and results_tune.md.
 
 Run:  python benchmarks/bench_tune.py [--iterations K] [--train N] [--test M]
-      [--global-budget G] [--quick]
+      [--global-budget G] [--quick] [--only all|position|per-axis]
+
+``--only position`` runs one section alone: the differential evolution over the attitude gains
+AND the position loop's gains (``controller.position_kp``, ``controller.position_kd``, bounds
+a factor 10 around the scenario's 4 and 4), the same objective and constraints, its best design
+on the held-out set by ``simulate_batch`` (p95 attitude error and RMS position error beside the
+paper's gains), appended to the results as ``position_section``. ``--only per-axis`` reruns
+the per-axis (9-gain) ``tune`` alone and replaces that row.
 
 Case (issue 13's target): the paper's case 2 (pitch disturbance 8 sin(2t) rad/s^2, position
 hold, X -> H morph over 1 s) on the ``lagged`` airframe (30 ms rotor lag) with sensor noise
@@ -52,6 +59,7 @@ HERE = Path(__file__).parent
 SCENARIO = HERE / "tune-case2-lagged.toml"
 PARAMS = ["controller.kp", "controller.kd", "controller.observer.bandwidth"]
 AXIS_PARAMS = [f"{p}[{i}]" for p in PARAMS for i in range(3)]  # 9: kp, kd, w0 of each axis
+POSITION_PARAMS = [*PARAMS, "controller.position_kp", "controller.position_kd"]  # 5: + position
 VARY = {
     "airframe.body_mass": "scale_uniform:0.8,1.2",
     "airframe.body_inertia": "scale_uniform:0.8,1.2",
@@ -86,6 +94,7 @@ class _Scored:
         self.sc, self.ps, self.runs, self.limits, self.bad = sc, ps, runs, limits, bad
         self.shapes = envelope_shapes(sc, 11)
         self.n, self.best, self.best_z = 0, np.inf, None
+        self.seen: list[tuple[float, np.ndarray]] = []  # every simulated feasible design
 
     def __call__(self, z: Any) -> float:
         from morphquad.tuning import design_figures, evaluate
@@ -104,6 +113,8 @@ class _Scored:
             self.n += 1
             st = evaluate(self.runs, self.ps, np.exp(z))
             value = st["cvar95_att_err"] if st["failures"] == 0 else self.bad
+            if st["failures"] == 0:
+                self.seen.append((value, z.copy()))
         if value < min(self.best, self.bad):  # only feasible designs whose runs all succeed
             self.best, self.best_z = value, z.copy()
         return float(value)
@@ -243,6 +254,190 @@ def _run_tune(args: Any, method: str, progress: Any, params: Any = PARAMS, explo
     )
 
 
+def _held_out_batch(design: Any, n: int, seed: int) -> dict[str, float]:
+    """Held-out figures by ``simulate_batch`` (the Monte-Carlo path): p95 attitude and position."""
+    import morphquad as mq
+
+    b = mq.montecarlo.simulate_batch(design, n, seed=seed, vary=VARY, summary_only=True)
+    att, pos = np.asarray(b.metrics["att_rmse"]), np.asarray(b.metrics["pos_rmse"])
+    return {
+        "p95_att_err": float(np.percentile(att, 95)),
+        "rms_pos_err": float(np.sqrt(np.mean(pos**2))),
+        "p95_pos_err": float(np.percentile(pos, 95)),
+        "failures": int(np.sum(~np.asarray(b.ok))),
+    }
+
+
+def _position_section(args: Any) -> dict[str, Any]:
+    """Differential evolution over the attitude and position gains (``--only position``)."""
+    import morphquad as mq
+    from morphquad.analysis import envelope_shapes
+    from morphquad.tuning import build_run_set, design_figures, design_scenario, parse_params
+
+    t_all, load = time.perf_counter(), os.getloadavg()
+    sc = mq.load_scenario(SCENARIO)
+    ps = parse_params(sc, POSITION_PARAMS)
+    runs = build_run_set(sc, args.train, 1, VARY)
+    z0 = np.log([p.start for p in ps])
+    lo, hi = np.log([p.lower for p in ps]), np.log([p.upper for p in ps])
+    fig11 = design_figures(sc, ps, np.exp(z0), shapes=envelope_shapes(sc, 11))
+    limits = (fig11.disk_margin - 1e-9, fig11.noise_gain * (1 + 1e-9))  # tune's "start"
+    from morphquad.tuning import evaluate
+
+    train0 = evaluate(runs, ps, np.exp(z0))["cvar95_att_err"]
+    score = _Scored(sc, ps, runs, limits, 10 * train0)
+    t0 = time.perf_counter()
+    name = _de_global(score, lo, hi, args.global_budget)
+    de_s = time.perf_counter() - t0
+    best = np.exp(score.best_z) if score.best_z is not None else np.exp(z0)
+    held_pos = _position_held(sc, ps, score, np.exp(z0), args.train)
+    full = envelope_shapes(sc, 91)
+    rows = []
+    designs = [("paper gains (start)", np.exp(z0)), (name, best)]
+    if held_pos is not None:
+        designs.append(
+            (
+                "the same search's best with training RMS position error <= the paper's "
+                f"(of its {POSITION_SCREEN} best designs)",
+                held_pos,
+            )
+        )
+    for label, v in designs:
+        fig = design_figures(sc, ps, v, shapes=full)
+        held = _held_out_batch(design_scenario(sc, ps, v), args.test, 2)
+        rows.append(
+            {
+                "design": label,
+                "values": [float(x) for x in v],
+                "held_out": held,
+                "disk_margin": fig.disk_margin,
+                "noise_gain": fig.noise_gain,
+            }
+        )
+    for r in rows:
+        r["p95_ratio_start_over_design"] = (
+            rows[0]["held_out"]["p95_att_err"] / r["held_out"]["p95_att_err"]
+        )
+    return {
+        "command": "python benchmarks/bench_tune.py --only position"
+        + f" --train {args.train} --test {args.test} --global-budget {args.global_budget}",
+        "params": POSITION_PARAMS,
+        "bounds": {p.path: [p.lower, p.upper] for p in ps},
+        "search": name,
+        "test_runs": args.test,
+        "train_runs": args.train,
+        "feasible_simulations": score.n,
+        "train_objective": {"start": train0, "best": score.best},
+        "de_seconds": de_s,
+        "designs": rows,
+        "total_seconds": time.perf_counter() - t_all,
+        "load_average_at_start": load,
+        "load_average_at_end": os.getloadavg(),
+    }
+
+
+POSITION_SCREEN = 20  # the differential evolution's best designs screened for position error
+
+
+def _position_held(sc: Any, ps: Any, score: _Scored, start: Any, n: int) -> Any:
+    """The best of the search's ``POSITION_SCREEN`` best designs whose training RMS position
+    error (``simulate_batch``, the training runs) is no larger than the start's; None if none."""
+    from morphquad.tuning import design_scenario
+
+    limit = _held_out_batch(design_scenario(sc, ps, start), n, 1)["rms_pos_err"]
+    for _, z in sorted(score.seen, key=lambda t: t[0])[:POSITION_SCREEN]:
+        v = np.exp(z)
+        if _held_out_batch(design_scenario(sc, ps, v), n, 1)["rms_pos_err"] <= limit:
+            return v
+    return None
+
+
+def _position_markdown(sec: dict[str, Any]) -> str:
+    lines = [
+        "",
+        "## Attitude and position gains (differential evolution, `--only position`)",
+        "",
+        f"Command: `{sec['command']}`. Tuned {', '.join(sec['params'])} (bounds a factor 10 "
+        f"around the scenario's: position kp 0.4-40 1/s^2, kd 0.4-40 1/s); the same objective "
+        f"(training CVaR95 of the RMS attitude error) and constraints; {sec['search']}, "
+        f"{sec['feasible_simulations']} feasible simulations in {sec['de_seconds']:.0f} s. "
+        f"Held-out figures by `simulate_batch` (the same {sec['test_runs']} runs, seed 2, for "
+        "every design).",
+        "",
+        "| design | kp | kd | w0 | position kp | position kd | held-out p95 att. err. (mrad) | "
+        "paper/design | held-out RMS pos. err. (mm) | p95 pos. err. (mm) | min disk margin | "
+        "max noise-to-control (1/s^2) | failures |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in sec["designs"]:
+        v, h = r["values"], r["held_out"]
+        lines.append(
+            f"| {r['design']} | "
+            + " | ".join(f"{x:.4g}" for x in v)
+            + f" | {1e3 * h['p95_att_err']:.3f} | {r['p95_ratio_start_over_design']:.2f} | "
+            f"{1e3 * h['rms_pos_err']:.2f} | {1e3 * h['p95_pos_err']:.2f} | "
+            f"{r['disk_margin']:.4f} | {r['noise_gain']:.5g} | {h['failures']} |"
+        )
+    t = sec["train_objective"]
+    lines += [
+        "",
+        f"Training objective (CVaR95, mrad): paper {1e3 * t['start']:.3f}, best "
+        f"{1e3 * t['best']:.3f}. Section {sec['total_seconds']:.0f} s; load average "
+        f"{sec['load_average_at_start'][0]:.1f} at the start, "
+        f"{sec['load_average_at_end'][0]:.1f} at the end.",
+        "",
+    ]
+    return "\n".join(lines)
+
+
+def _only(args: Any, progress: Any) -> None:
+    """``--only position`` / ``--only per-axis``: one section, merged into the results.
+
+    The results are read again just before writing, so that the two sections can run at once.
+    """
+    if args.only == "position":
+        update = {"position_section": _position_section(args)}
+    else:
+        axis = _run_tune(args, "global", progress, AXIS_PARAMS, args.axis_explore)
+        row = _row(
+            "tune, per-axis (9 gains: kp, kd, w0 of roll, pitch, yaw)",
+            axis.test_tuned,
+            axis.figures_tuned,
+            axis.tuned,
+            axis.test_start,
+        )
+        update = {"per_axis": _per_axis_record(args, axis), "row": row}
+    out = json.loads((HERE / "results_tune.json").read_text())
+    if "row" in update:
+        row = update.pop("row")
+        out["designs"] = [r for r in out["designs"] if not r["design"].startswith("tune, per-axis")]
+        out["designs"].append(row)
+        out["best_ratio_any_search"] = max(r["p95_ratio_start_over_design"] for r in out["designs"])
+    out.update(update)
+    _write("results_tune_quick" if args.quick else "results_tune", out)
+
+
+def _per_axis_record(args: Any, axis: Any) -> dict[str, Any]:
+    return {
+        "params": AXIS_PARAMS,
+        "values": list(axis.tuned),
+        "explore": args.axis_explore,
+        "gradient_evaluations": axis.evaluations,
+        "forward_evaluations": axis.forward_evaluations,
+        "iterations_run": sum(
+            1 for r in axis.history if r.get("phase") == "local" and r["iteration"] > 0
+        ),
+        "accepted_steps": sum(
+            1
+            for r in axis.history
+            if r.get("phase") == "local" and r["iteration"] > 0 and r["accepted"]
+        ),
+        "seconds": axis.seconds,
+        "train_objective": axis.train_tuned,
+        "history": axis.history,
+    }
+
+
 def main() -> None:
     """Run the searches and write the results."""
     ap = argparse.ArgumentParser()
@@ -257,6 +452,7 @@ def main() -> None:
     )
     ap.add_argument("--no-per-axis", action="store_true", help="skip the per-axis tune")
     ap.add_argument("--quick", action="store_true", help="a smoke test: 2+2 runs, tiny budgets")
+    ap.add_argument("--only", choices=("all", "position", "per-axis"), default="all")
     args = ap.parse_args()
     if args.quick:
         args.iterations, args.train, args.test, args.explore, args.global_budget = 2, 2, 2, 2, 6
@@ -276,6 +472,10 @@ def main() -> None:
             f"{rec['seconds']:.0f} s",
             flush=True,
         )
+
+    if args.only != "all":
+        _only(args, progress)
+        return
 
     res = _run_tune(args, "global", progress)
     sc = mq.load_scenario(SCENARIO)
@@ -345,25 +545,23 @@ def main() -> None:
             res.test_start,
         )
         out["designs"].append(row)
-        out["per_axis"] = {
-            "params": AXIS_PARAMS,
-            "values": list(axis.tuned),
-            "explore": args.axis_explore,
-            "gradient_evaluations": axis.evaluations,
-            "forward_evaluations": axis.forward_evaluations,
-            "seconds": axis.seconds,
-            "train_objective": axis.train_tuned,
-            "history": axis.history,
-        }
+        out["per_axis"] = _per_axis_record(args, axis)
         out["best_ratio_any_search"] = max(r["p95_ratio_start_over_design"] for r in out["designs"])
         out["total_seconds"] = time.perf_counter() - t_all
         out["load_average_at_end"] = os.getloadavg()
         _write(name, out)
 
 
+NOTES = "Notes (written by hand after the run)."
+
+
 def _write(name: str, out: dict[str, Any]) -> None:
+    """Write the json and the markdown; notes written by hand in the old markdown are kept."""
+    md = HERE / f"{name}.md"
+    old = md.read_text() if md.exists() else ""
+    notes = old[old.index(NOTES) :] if NOTES in old else ""
     (HERE / f"{name}.json").write_text(json.dumps(out, indent=2, default=float) + "\n")
-    (HERE / f"{name}.md").write_text(_markdown(out))
+    md.write_text(_markdown(out) + ("\n" + notes if notes else ""))
     print(_markdown(out), flush=True)
 
 
@@ -465,7 +663,12 @@ def _markdown(out: dict[str, Any]) -> str:
             f"Per-axis row (its kp, kd, w0 columns are roll's): {vals}; {pa['forward_evaluations']}"
             f" forward and {pa['gradient_evaluations']} gradient evaluations ({pa['explore']} "
             f"explored) in {pa['seconds']:.0f} s, training objective "
-            f"{1e3 * pa['train_objective']:.3f} mrad.",
+            f"{1e3 * pa['train_objective']:.3f} mrad"
+            + (
+                f"; {pa['accepted_steps']} of {pa['iterations_run']} local iterations accepted."
+                if "accepted_steps" in pa
+                else "."
+            ),
         ]
     t = out["train_objective"]
     lines += [
@@ -502,6 +705,8 @@ def _markdown(out: dict[str, Any]) -> str:
         f"{out['load_average_at_end'][0]:.1f} at the end ({out['machine']}).",
         "",
     ]
+    if "position_section" in out:
+        lines.append(_position_markdown(out["position_section"]))
     return "\n".join(lines)
 
 
