@@ -276,7 +276,8 @@ def _position_section(args: Any) -> dict[str, Any]:
 
     t_all, load = time.perf_counter(), os.getloadavg()
     sc = mq.load_scenario(SCENARIO)
-    ps = parse_params(sc, POSITION_PARAMS)
+    floor = {"controller.position_kp": (4.0, 40.0), "controller.position_kd": (4.0, 40.0)}
+    ps = parse_params(sc, POSITION_PARAMS, floor if args.position_floor else None)
     runs = build_run_set(sc, args.train, 1, VARY)
     z0 = np.log([p.start for p in ps])
     lo, hi = np.log([p.lower for p in ps]), np.log([p.upper for p in ps])
@@ -320,6 +321,7 @@ def _position_section(args: Any) -> dict[str, Any]:
         )
     return {
         "command": "python benchmarks/bench_tune.py --only position"
+        + (" --position-floor" if args.position_floor else "")
         + f" --train {args.train} --test {args.test} --global-budget {args.global_budget}",
         "params": POSITION_PARAMS,
         "bounds": {p.path: [p.lower, p.upper] for p in ps},
@@ -353,12 +355,17 @@ def _position_held(sc: Any, ps: Any, score: _Scored, start: Any, n: int) -> Any:
 
 
 def _position_markdown(sec: dict[str, Any]) -> str:
+    b = sec["bounds"]
+    pkp, pkd = b["controller.position_kp"], b["controller.position_kd"]
+    floor = " --position-floor" in sec["command"]
     lines = [
         "",
-        "## Attitude and position gains (differential evolution, `--only position`)",
+        "## Attitude and position gains (differential evolution, `--only position"
+        + (" --position-floor`: no weaker position loop)" if floor else "`)"),
         "",
-        f"Command: `{sec['command']}`. Tuned {', '.join(sec['params'])} (bounds a factor 10 "
-        f"around the scenario's: position kp 0.4-40 1/s^2, kd 0.4-40 1/s); the same objective "
+        f"Command: `{sec['command']}`. Tuned {', '.join(sec['params'])} (attitude bounds as "
+        f"above; position kp {pkp[0]:g}-{pkp[1]:g} 1/s^2, kd {pkd[0]:g}-{pkd[1]:g} 1/s); the "
+        "same objective "
         f"(training CVaR95 of the RMS attitude error) and constraints; {sec['search']}, "
         f"{sec['feasible_simulations']} feasible simulations in {sec['de_seconds']:.0f} s. "
         f"Held-out figures by `simulate_batch` (the same {sec['test_runs']} runs, seed 2, for "
@@ -396,7 +403,8 @@ def _only(args: Any, progress: Any) -> None:
     The results are read again just before writing, so that the two sections can run at once.
     """
     if args.only == "position":
-        update = {"position_section": _position_section(args)}
+        key = "position_section_floor" if args.position_floor else "position_section"
+        update = {key: _position_section(args)}
     else:
         axis = _run_tune(args, "global", progress, AXIS_PARAMS, args.axis_explore)
         row = _row(
@@ -453,6 +461,11 @@ def main() -> None:
     ap.add_argument("--no-per-axis", action="store_true", help="skip the per-axis tune")
     ap.add_argument("--quick", action="store_true", help="a smoke test: 2+2 runs, tiny budgets")
     ap.add_argument("--only", choices=("all", "position", "per-axis"), default="all")
+    ap.add_argument(
+        "--position-floor",
+        action="store_true",
+        help="with --only position: position gains bounded below by the scenario's (x1-x10)",
+    )
     args = ap.parse_args()
     if args.quick:
         args.iterations, args.train, args.test, args.explore, args.global_budget = 2, 2, 2, 2, 6
@@ -705,8 +718,9 @@ def _markdown(out: dict[str, Any]) -> str:
         f"{out['load_average_at_end'][0]:.1f} at the end ({out['machine']}).",
         "",
     ]
-    if "position_section" in out:
-        lines.append(_position_markdown(out["position_section"]))
+    for key in ("position_section", "position_section_floor"):
+        if key in out:
+            lines.append(_position_markdown(out[key]))
     return "\n".join(lines)
 
 
