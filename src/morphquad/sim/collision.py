@@ -21,7 +21,10 @@ The logged minimum is therefore exact whenever the vehicle is within :data:`EXAC
 of an obstacle and the closest pair is among the refined ones, and a lower bound otherwise
 (never above the exact value of :func:`morphquad.world.vehicle_clearance`). In a single run the
 exact step is skipped (``lax.cond``) on the samples where every bound exceeds
-:data:`EXACT_WITHIN`; in a vmapped batch both branches run.
+:data:`EXACT_WITHIN`. Under ``vmap`` (a batch of ``B``) it runs on the near envs only: none
+near, skipped; at most ``ceil(B /`` :data:`COMPACT_DIVISOR` ``)``, those envs are gathered into
+that many slots and only they are refined; more, the whole batch is refined. Each env gets the
+very value a single run would (the same function on the same inputs).
 
 Everything is jit-, vmap- and grad-able with respect to the vehicle's and the walls' parameters.
 """
@@ -51,6 +54,7 @@ from ..world import (
 )
 
 __all__ = [
+    "COMPACT_DIVISOR",
     "EXACT_WITHIN",
     "REFINED_PIECES",
     "SampleClearance",
@@ -63,6 +67,9 @@ EXACT_WITHIN = 0.5
 """Distance (m) below which the clearance is computed exactly (above it: the lower bound)."""
 REFINED_PIECES = 2
 """Nearest pieces (by bound) of each part whose exact distance is computed."""
+COMPACT_DIVISOR = 8
+"""Under ``vmap`` over ``B`` envs, the exact step runs on ``ceil(B / COMPACT_DIVISOR)``
+gathered envs (at least one) when no more are near; on the whole batch otherwise."""
 SEGMENT_ITERATIONS = 24
 """Golden-section iterations along an arm: within ``L 0.618^24 = 9.6e-6 L`` of the minimum
 (2 um on a 0.2 m arm)."""
@@ -201,24 +208,56 @@ def _batched_gate(args: _Args) -> Array:
     return _cond_refine(args)
 
 
+def _compact_slots(batch: int) -> int:
+    """Slots of the compacted exact step for a batch of ``batch`` (:data:`COMPACT_DIVISOR`)."""
+    return max(1, -(-batch // COMPACT_DIVISOR))
+
+
+def _take(args: _Args, batched: list[bool], idx: Array) -> _Args:
+    """The batched leaves of ``args`` at rows ``idx`` (the unbatched ones as they are)."""
+    leaves, tree = jax.tree_util.tree_flatten(args)
+    out = [x[idx] if b else x for x, b in zip(leaves, batched, strict=True)]
+    rebuilt: _Args = jax.tree_util.tree_unflatten(tree, out)
+    return rebuilt
+
+
 @_batched_gate.def_vmap
 def _batched_gate_rule(axis_size: int, in_batched: Any, args: _Args) -> tuple[Array, bool]:
-    """Under ``vmap``: one test for the whole batch.
+    """Under ``vmap``: the exact step for the near envs only (compaction).
 
-    A batch far from every obstacle then skips the exact step (a plain ``lax.cond`` would
-    become a select running both branches).
+    A plain ``lax.cond`` would become a select running the exact step for every env. Here
+    the envs with a bound under :data:`EXACT_WITHIN` are counted: none, the bounds are
+    returned; at most :func:`_compact_slots` of the batch, their inputs are gathered into that
+    many slots, the exact step runs on the slots and the results are scattered back; more,
+    the exact step runs on the whole batch. Every row is :func:`_refine`'s value on that
+    env's inputs if it is near and its bounds otherwise, as :func:`_cond_refine` gives it.
     """
-    flat = jax.tree_util.tree_leaves(in_batched)
+    batched = [bool(b) for b in jax.tree_util.tree_leaves(in_batched)]
     axes = jax.tree_util.tree_unflatten(
-        jax.tree_util.tree_structure(args), [0 if b else None for b in flat]
+        jax.tree_util.tree_structure(args), [0 if b else None for b in batched]
     )
     near = jax.vmap(_near, in_axes=(axes,))(args)
-    out = jax.lax.cond(
-        jnp.any(near),
-        lambda a: jax.vmap(lambda x: _refine(*x), in_axes=(axes,))(a),
-        lambda a: jax.vmap(lambda x: x[-1], in_axes=(axes,))(a),
-        args,
-    )
+    bound = args[-1]
+    if not batched[-1]:
+        bound = jnp.broadcast_to(bound, (axis_size, *bound.shape))
+    slots = _compact_slots(axis_size)
+    exact = jax.vmap(lambda x: _refine(*x), in_axes=(axes,))
+
+    def skip(a: _Args) -> Array:
+        return bound
+
+    def compact(a: _Args) -> Array:
+        # near rows first, in order; unused slots hold row axis_size (dropped on scatter)
+        (idx,) = jnp.nonzero(near, size=slots, fill_value=axis_size)
+        sub = exact(_take(a, batched, jnp.minimum(idx, axis_size - 1)))
+        return bound.at[idx].set(sub, mode="drop")
+
+    def whole(a: _Args) -> Array:
+        return jnp.where(near[:, None, None], exact(a), bound)
+
+    count = jnp.sum(near.astype(jnp.int32))
+    branch = jnp.where(count == 0, 0, jnp.where(count <= slots, 1, 2))
+    out: Array = jax.lax.switch(branch, [skip, compact, whole], args)
     return out, True
 
 
