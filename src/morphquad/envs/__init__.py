@@ -20,22 +20,27 @@ from .core import (
     step,
     true_observation,
 )
+from .parallel import BatchedEnv, batched, shard_vmap, use_cpu_devices
 from .params import ActionMode, MorphGapParams, RewardWeights
 
 __all__ = [
     "REWARD_TERMS",
     "ActionMode",
+    "BatchedEnv",
     "Episode",
     "MorphGapParams",
     "MorphGapState",
     "RewardWeights",
     "arm_action",
+    "batched",
     "episode_model",
     "observation",
     "rates_control",
     "reset",
+    "shard_vmap",
     "step",
     "true_observation",
+    "use_cpu_devices",
 ]
 
 try:  # Gymnasium is optional: the pure JAX core works without it

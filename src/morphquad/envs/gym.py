@@ -1,13 +1,15 @@
 """Gymnasium interfaces of MorphGap: :class:`MorphGapEnv` and :class:`MorphGapVectorEnv`.
 
 Both run the jitted :func:`morphquad.envs.reset` and :func:`morphquad.envs.step`; the vector
-env runs them under ``jax.vmap``. Observations and actions are float32 NumPy arrays (the
+env runs them under ``jax.vmap``, split over JAX's local devices with ``jax.shard_map`` when
+there are several (:mod:`morphquad.envs.parallel`). Observations and actions are float32 NumPy arrays (the
 computation runs in JAX's default float: float64 with ``jax_enable_x64``, else float32).
 Requires ``gymnasium >= 1.0`` (``pip install morphquad[rl]``).
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Any, cast
 
 import gymnasium
@@ -21,14 +23,23 @@ from gymnasium.vector.utils import batch_space
 from ..errors import ConfigError
 from ..scalarize import FAST_COMPILE_OPTIONS
 from .core import REWARD_TERMS, MorphGapState, reset, step
+from .parallel import BatchedEnv, batched, check_batch, resolve_devices
 from .params import MorphGapParams
 
-__all__ = ["MorphGapEnv", "MorphGapVectorEnv", "compiled_functions", "register_envs"]
+__all__ = [
+    "MorphGapEnv",
+    "MorphGapVectorEnv",
+    "batched_functions",
+    "compiled_functions",
+    "register_envs",
+    "vector_devices",
+]
 
 ENV_ID = "morphquad/MorphGap-v0"
 RIGID_ENV_ID = "morphquad/MorphGapRigid-v0"
 
 _COMPILED: dict[Any, tuple[Any, Any, Any, Any]] = {}
+_BATCHED: dict[Any, BatchedEnv] = {}
 
 
 def compiled_functions(params: MorphGapParams) -> tuple[Any, Any, Any, Any]:
@@ -54,6 +65,37 @@ def compiled_functions(params: MorphGapParams) -> tuple[Any, Any, Any, Any]:
             jax.jit(jax.vmap(s), compiler_options=opts),
         )
     return _COMPILED[key]
+
+
+def batched_functions(params: MorphGapParams, devices: Sequence[Any]) -> BatchedEnv:
+    """:func:`morphquad.envs.parallel.batched` for ``params`` on ``devices`` (cached per task).
+
+    With one device its functions are the vmapped ones of :func:`compiled_functions`.
+    """
+    devs = tuple(devices)
+    if len(devs) == 1:
+        _, _, r, s = compiled_functions(params)
+        return BatchedEnv(r, s, devs)
+    key = (jax.tree_util.tree_structure(params), jax.config.read("jax_enable_x64"), devs)
+    if key not in _BATCHED:
+        _BATCHED[key] = batched(params, devs)
+    return _BATCHED[key]
+
+
+def vector_devices(num_envs: int, devices: Sequence[Any] | None) -> tuple[Any, ...]:
+    """The devices a :class:`MorphGapVectorEnv` of ``num_envs`` envs splits its batch over.
+
+    ``devices`` given: those (``num_envs`` must be a multiple of their number, else
+    :class:`ConfigError`). None: all of JAX's local devices when ``num_envs`` is a multiple of
+    their number, else the first one alone (JAX starts with one CPU device unless asked for
+    more: :func:`morphquad.envs.parallel.use_cpu_devices`).
+    """
+    if devices is not None:
+        devs = resolve_devices(devices)
+        check_batch(num_envs, len(devs))
+        return devs
+    devs = resolve_devices(None)
+    return devs if num_envs % len(devs) == 0 else devs[:1]
 
 
 def _info(info: dict[str, Any], state: MorphGapState) -> dict[str, Any]:
@@ -151,7 +193,7 @@ class MorphGapEnv(gymnasium.Env[np.ndarray, np.ndarray]):
 
 
 class MorphGapVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
-    """``num_envs`` MorphGap episodes in one vmapped, jitted step.
+    """``num_envs`` MorphGap episodes in one vmapped, jitted step, split over the devices.
 
     ``metadata["autoreset_mode"]`` is the mode this instance runs (Gymnasium >= 1.0):
 
@@ -167,6 +209,15 @@ class MorphGapVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         params: the task; None: ``MorphGapParams(**overrides)``.
         autoreset_mode: ``AutoresetMode.NEXT_STEP`` or ``AutoresetMode.SAME_STEP`` (or their
             values ``"NextStep"``, ``"SameStep"``).
+        devices: the devices the batch is split over with ``jax.shard_map``
+            (:func:`vector_devices`): None, all local devices when ``num_envs`` is a
+            multiple of their number (with JAX's default single CPU device: one, plain
+            ``vmap``), else one; a list: those (``num_envs`` a multiple of their number).
+            The autoreset and every env's numbers do not depend on it (to rounding:
+            tests/test_env_parallel.py).
+
+    Attributes:
+        devices: the devices in use.
     """
 
     SUPPORTED = (AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP)
@@ -180,10 +231,12 @@ class MorphGapVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         num_envs: int,
         params: MorphGapParams | None = None,
         autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
+        devices: Sequence[Any] | None = None,
         **overrides: Any,
     ) -> None:
         if isinstance(num_envs, bool) or not isinstance(num_envs, int) or num_envs < 1:
             raise ConfigError("num_envs", num_envs, "an integer >= 1")
+        self.devices = vector_devices(num_envs, devices)
         mode = AutoresetMode(autoreset_mode) if isinstance(autoreset_mode, str) else autoreset_mode
         if mode not in self.SUPPORTED:
             raise ConfigError(
@@ -196,7 +249,7 @@ class MorphGapVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         self.single_observation_space, self.single_action_space = _spaces(self.params)
         self.observation_space = batch_space(self.single_observation_space, num_envs)
         self.action_space = batch_space(self.single_action_space, num_envs)
-        _, _, self._reset, self._step = compiled_functions(self.params)
+        self._reset, self._step, _ = batched_functions(self.params, self.devices)
         self._key = jax.random.PRNGKey(0)
         self._state: MorphGapState | None = None
         self._needs_reset = np.zeros(num_envs, bool)
