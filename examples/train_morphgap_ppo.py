@@ -17,6 +17,18 @@ The policy's action (``--head``):
   7-vector (3 offsets, 4 arm commands through the servo model); the head is part of the policy.
 * ``free``: the env's 7 actions directly (4 independent arm commands).
 
+``--fold-init F`` (default 0: half folded) starts the fold output's mean at ``F`` (its last
+layer's bias; the other outputs start at 0). ``F = 1`` is a stated prior of the task, not a
+learned result: every opening of the default task (0.30-0.37 m wide) is narrower than the
+reference vehicle's X span (381 mm), so a policy that passes must fold, and PPO then starts
+from the passage shape and learns when and where to fly (it can still unfold).
+
+Both cores (``--devices``, default 2): ``jax_num_cpu_devices`` makes one JAX CPU device per
+core and the update is ``jax.shard_map``-ped over a mesh of them (axis ``"env"``): each device
+steps its half of the envs, computes the gradient of its half of each minibatch, and the
+gradients, advantage statistics and normaliser statistics are averaged over the devices
+(``pmean``), so the devices' copies of the agent stay equal (data-parallel PPO).
+
 Curriculum (``--curriculum``, pure PPO still): the openings of the training episodes are
 widened by ``(1 - d)`` times (``--widen-width``, ``--widen-height``) and their offsets from the
 start shrunk by the factor ``d``; the difficulty ``d`` (traced, no recompilation) rises by
@@ -32,6 +44,7 @@ configuration end to end. The wall clock includes compilation and the periodic e
 from __future__ import annotations
 
 import argparse
+import contextlib
 import csv
 import json
 import os
@@ -45,12 +58,15 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import optax
+from jax.sharding import NamedSharding
+from jax.sharding import PartitionSpec as P
 
 from morphquad.envs import MorphGapParams, RewardWeights, reset, step
 from morphquad.envs.baseline import ScriptedPolicy, scripted_policy, scripted_shape
 from morphquad.envs.core import observation, true_observation
 from morphquad.envs.evaluate import episode_outcomes, wilson_interval
 from morphquad.envs.params import X_SHAPE
+from morphquad.errors import ConfigError
 from morphquad.scalarize import FAST_COMPILE_OPTIONS
 
 warnings.filterwarnings("ignore", message=".*propellers overlap.*")  # the reference vehicle
@@ -84,6 +100,7 @@ class Config(NamedTuple):
     curriculum_threshold: float = 0.6
     shaping: float = 0.0  # weight of the potential-based off-axis shaping (1/m)
     bc_updates: int = 0  # behaviour cloning of the scripted baseline first (0: pure PPO)
+    fold_init: float = 0.0  # initial mean of the fold head's f (-1: X, 0: half, +1: passage)
 
 
 class Agent(eqx.Module):
@@ -112,11 +129,14 @@ class Agent(eqx.Module):
         # a small last layer and no bias: the initial mean action is about 0 (hold position,
         # half folded) and the exploration comes from the std (Andrychowicz et al., ICLR 2021);
         # a random bias would be a constant set-point offset, a drift of up to 0.1 m/s
+        # (--fold-init: the fold output's bias alone, a stated prior of the task: every
+        # opening is narrower than the X shape's span, so a policy that passes must fold)
         last = pi.layers[-1]
+        bias = jnp.zeros_like(last.bias)
+        if cfg.head == "fold":
+            bias = bias.at[3].set(cfg.fold_init)
         pi = eqx.tree_at(
-            lambda m: (m.layers[-1].weight, m.layers[-1].bias),
-            pi,
-            (0.01 * last.weight, jnp.zeros_like(last.bias)),
+            lambda m: (m.layers[-1].weight, m.layers[-1].bias), pi, (0.01 * last.weight, bias)
         )
         self.pi = pi
         self.v = eqx.nn.MLP(d, "scalar", cfg.hidden, 2, activation=jnp.tanh, key=k2)
@@ -153,10 +173,19 @@ class Agent(eqx.Module):
         return self.env_action(jnp.clip(self.mean(obs), -1.0, 1.0))
 
 
-def update_normaliser(agent: Agent, obs: jax.Array) -> Agent:
-    """Merge a batch of observations (..., obs_dim) into the running mean and variance."""
+def update_normaliser(agent: Agent, obs: jax.Array, axis: str | None = None) -> Agent:
+    """Merge a batch of observations (..., obs_dim) into the running mean and variance.
+
+    Under ``shard_map`` (``axis`` the env axis) the batch is the union of the shards' equal
+    halves: its mean is the mean of theirs and its variance the mean of their variances plus
+    the spread of their means (exact for equal shard sizes).
+    """
     x = obs.reshape(-1, obs.shape[-1])
     n, mb, vb = x.shape[0], x.mean(0), x.var(0)
+    if axis is not None:
+        m_all = jax.lax.pmean(mb, axis)
+        vb = jax.lax.pmean(vb + (mb - m_all) ** 2, axis)
+        mb, n = m_all, n * jax.lax.psum(1, axis)
     c = agent.obs_count
     tot = c + n
     delta = mb - agent.obs_mean
@@ -223,8 +252,8 @@ def off_axis(state) -> jax.Array:
     return jnp.where(state.crossed, 0.0, off)
 
 
-def make_rollout(params: MorphGapParams, cfg: Config):
-    """One rollout of ``cfg.n_steps`` over ``cfg.n_envs`` envs, resetting an env where it ends."""
+def make_rollout(params: MorphGapParams, cfg: Config, n_envs: int):
+    """One rollout of ``cfg.n_steps`` over ``n_envs`` envs, resetting an env where it ends."""
 
     def env_step(agent, d, carry, key):
         obs, state = carry
@@ -233,7 +262,7 @@ def make_rollout(params: MorphGapParams, cfg: Config):
         a = mu + jnp.exp(agent.log_std) * jax.random.normal(k_a, mu.shape)
         logp = jax.vmap(log_prob, in_axes=(None, 0, 0))(agent, obs, a)
         val = jax.vmap(agent.value)(obs)
-        ks = jax.random.split(k_s, cfg.n_envs)
+        ks = jax.random.split(k_s, n_envs)
         env_a = jax.vmap(agent.env_action)(a)
         obs2, state2, rew, term, trunc, info = jax.vmap(step, in_axes=(0, 0, 0, None))(
             ks, state, env_a, params
@@ -246,7 +275,7 @@ def make_rollout(params: MorphGapParams, cfg: Config):
         # a truncation bootstraps from the value of the state reached (it is not an end)
         rew = rew + cfg.gamma * jnp.where(trunc & ~term, jax.vmap(agent.value)(obs2), 0.0)
         obs_r, state_r = jax.vmap(curriculum_reset, in_axes=(0, None, None, None))(
-            jax.random.split(k_r, cfg.n_envs), params, cfg, d
+            jax.random.split(k_r, n_envs), params, cfg, d
         )
 
         def pick(x, y):
@@ -290,8 +319,7 @@ def gae(batch: Batch, last_val: jax.Array, cfg: Config) -> tuple[jax.Array, jax.
 
 def ppo_loss(agent: Agent, obs, act, logp_old, adv, ret, cfg: Config):
     logp = jax.vmap(log_prob, in_axes=(None, 0, 0))(agent, obs, act)
-    ratio = jnp.exp(logp - logp_old)
-    adv = (adv - adv.mean()) / (adv.std() + 1e-8)
+    ratio = jnp.exp(logp - logp_old)  # adv: normalised over the minibatch by the caller
     pg = -jnp.mean(jnp.minimum(ratio * adv, jnp.clip(ratio, 1 - cfg.clip, 1 + cfg.clip) * adv))
     v = jax.vmap(agent.value)(obs)
     vf = 0.5 * jnp.mean((v - ret) ** 2)
@@ -299,29 +327,56 @@ def ppo_loss(agent: Agent, obs, act, logp_old, adv, ret, cfg: Config):
     return pg + cfg.vf_coef * vf - cfg.ent_coef * ent
 
 
-def make_update(params: MorphGapParams, cfg: Config, opt):
-    rollout = make_rollout(params, cfg)
-    grad = eqx.filter_value_and_grad(ppo_loss)
+def make_mesh(cfg: Config, devices: int):
+    """A 1-D mesh (axis ``"env"``) over the first ``devices`` JAX devices.
 
-    def update(agent, opt_state, obs, state, key, d):
+    The env batch is split over it: each device (a CPU core under ``jax_num_cpu_devices``)
+    steps ``n_envs / devices`` envs and computes the PPO gradient of its part of each
+    minibatch; the gradients are averaged over the devices (``pmean``), so every device applies
+    the same Adam step to its copy of the agent (data-parallel PPO).
+    """
+    n = min(devices, len(jax.devices()))
+    if n < 1 or cfg.n_envs % n != 0:
+        raise ConfigError(
+            "devices", devices, f"a divisor of n_envs = {cfg.n_envs}", "pick --devices 1 or 2"
+        )
+    return jax.sharding.Mesh(jax.devices()[:n], ("env",))
+
+
+def make_update(params: MorphGapParams, cfg: Config, opt, mesh, static):
+    """One PPO update (rollout, GAE, epochs of minibatches, normaliser), shard-mapped.
+
+    ``static`` is the agent's non-array part (``eqx.partition``); the update takes and returns
+    its array part (replicated), the optimiser state (replicated) and the envs (split).
+    """
+    n_dev = mesh.devices.size
+    n_local = cfg.n_envs // n_dev
+    rollout = make_rollout(params, cfg, n_local)
+    grad = eqx.filter_value_and_grad(ppo_loss)
+    ax = "env"
+
+    def local(arrays, opt_state, obs, state, key, d):
+        agent = eqx.combine(arrays, static)
+        key = jax.random.fold_in(key, jax.lax.axis_index(ax))  # each shard its own draws
         k_roll, k_perm = jax.random.split(key)
         obs, state, b = rollout(agent, d, obs, state, k_roll)
         adv, ret = gae(b, jax.vmap(agent.value)(obs), cfg)
-        n = cfg.n_steps * cfg.n_envs
+        n = cfg.n_steps * n_local
         flat = jax.tree_util.tree_map(
             lambda x: x.reshape((n,) + x.shape[2:]), (b.obs, b.act, b.logp, adv, ret)
         )
 
-        arrays, static = eqx.partition(agent, eqx.is_array)  # scan carries arrays only
-
         def epoch(carry, k):
             def minibatch(carry, idx):
                 arrays, opt_state = carry
-                agent = eqx.combine(arrays, static)
-                mb = jax.tree_util.tree_map(lambda x: x[idx], flat)
-                loss, g = grad(agent, *mb, cfg)
+                o, a, lp, adv, ret = jax.tree_util.tree_map(lambda x: x[idx], flat)
+                m = jax.lax.pmean(adv.mean(), ax)  # over the whole minibatch (all shards)
+                sd = jnp.sqrt(jax.lax.pmean(jnp.mean((adv - m) ** 2), ax))
+                adv = (adv - m) / (sd + 1e-8)
+                loss, g = grad(eqx.combine(arrays, static), o, a, lp, adv, ret, cfg)
+                g = jax.lax.pmean(eqx.filter(g, eqx.is_array), ax)
                 upd, opt_state = opt.update(g, opt_state, arrays)
-                return (eqx.apply_updates(arrays, upd), opt_state), loss
+                return (eqx.apply_updates(arrays, upd), opt_state), jax.lax.pmean(loss, ax)
 
             perm = jax.random.permutation(k, n).reshape(cfg.minibatches, -1)
             return jax.lax.scan(minibatch, carry, perm)
@@ -329,19 +384,33 @@ def make_update(params: MorphGapParams, cfg: Config, opt):
         (arrays, opt_state), losses = jax.lax.scan(
             epoch, (arrays, opt_state), jax.random.split(k_perm, cfg.epochs)
         )
-        agent = update_normaliser(eqx.combine(arrays, static), b.obs)
+        agent = update_normaliser(eqx.combine(arrays, static), b.obs, ax)
+
+        def total(x):
+            return jax.lax.psum(x.sum(), ax)
+
         stats = {
-            "reward_per_step": b.rew.mean(),
-            "episodes_ended": b.ended.sum(),
-            "successes": b.success.sum(),
-            "contacts": b.contact.sum(),
-            "crashes": b.crash.sum(),
-            "fold_mean": jnp.mean(b.act[..., 3]) if cfg.head == "fold" else jnp.zeros(()),
+            "reward_per_step": jax.lax.pmean(b.rew.mean(), ax),
+            "episodes_ended": total(b.ended),
+            "successes": total(b.success),
+            "contacts": total(b.contact),
+            "crashes": total(b.crash),
+            "fold_mean": jax.lax.pmean(jnp.mean(b.act[..., 3]), ax)
+            if cfg.head == "fold"
+            else jnp.zeros(()),
             "loss": losses.mean(),
             "mean_std": jnp.exp(agent.log_std).mean(),
         }
-        return agent, opt_state, obs, state, stats
+        return eqx.filter(agent, eqx.is_array), opt_state, obs, state, stats
 
+    env, rep = P(ax), P()
+    update = jax.shard_map(
+        local,
+        mesh=mesh,
+        in_specs=(rep, rep, env, env, rep, rep),
+        out_specs=(rep, rep, env, env, rep),
+        check_vma=False,
+    )
     return eqx.filter_jit(update, compiler_options=FAST_COMPILE_OPTIONS)
 
 
@@ -426,7 +495,12 @@ def make_optimizer(cfg: Config):
 
 
 def train(
-    params: MorphGapParams, eval_params: MorphGapParams, cfg: Config, minutes: float, seed: int
+    params: MorphGapParams,
+    eval_params: MorphGapParams,
+    cfg: Config,
+    minutes: float,
+    seed: int,
+    devices: int = 1,
 ) -> dict:
     """Train for ``minutes`` of wall clock (compilation and evaluations included)."""
     t0 = time.perf_counter()
@@ -435,26 +509,34 @@ def train(
     agent = Agent(params, cfg, k_agent)
     if cfg.bc_updates > 0:
         agent = behaviour_clone(agent, params, cfg, jax.random.fold_in(k_agent, 1))
+    arrays, static = eqx.partition(agent, eqx.is_array)
     opt = make_optimizer(cfg)
-    opt_state = opt.init(eqx.filter(agent, eqx.is_array))
-    update = make_update(params, cfg, opt)
+    opt_state = opt.init(arrays)
+    mesh = make_mesh(cfg, devices)
+    update = make_update(params, cfg, opt, mesh, static)
     evaluate = make_eval(eval_params)
     d = 0.0 if cfg.curriculum else 1.0
     obs, state = jax.jit(
-        lambda k, d: jax.vmap(curriculum_reset, in_axes=(0, None, None, None))(k, params, cfg, d)
+        lambda k, d: jax.vmap(curriculum_reset, in_axes=(0, None, None, None))(k, params, cfg, d),
+        out_shardings=NamedSharding(mesh, P("env")),
     )(jax.random.split(k_env, cfg.n_envs), jnp.asarray(d))
     curve: list[dict[str, Any]] = []
     i, last_eval = 0, -1e9
     while True:
         key, k = jax.random.split(key)
-        agent, opt_state, obs, state, stats = update(
-            agent, opt_state, obs, state, k, jnp.asarray(d)
+        t_up = time.perf_counter()
+        arrays, opt_state, obs, state, stats = update(
+            arrays, opt_state, obs, state, k, jnp.asarray(d)
         )
+        stats = jax.device_get(stats)  # waits for the update
+        t_up = time.perf_counter() - t_up
+        agent = eqx.combine(arrays, static)
         i += 1
-        row = {k2: float(v) for k2, v in jax.device_get(stats).items()}
+        row = {k2: float(v) for k2, v in stats.items()}
         rate = row["successes"] / max(row["episodes_ended"], 1.0)
         row.update(update=i, env_steps=i * cfg.n_steps * cfg.n_envs, difficulty=d)
-        row.update(train_success=rate, load1=os.getloadavg()[0])
+        row.update(train_success=rate, load1=os.getloadavg()[0], update_s=t_up)
+        row["update_env_steps_per_s"] = cfg.n_steps * cfg.n_envs / t_up
         if cfg.curriculum and row["episodes_ended"] >= 8 and rate >= cfg.curriculum_threshold:
             d = min(1.0, d + cfg.curriculum_step)
         wall = time.perf_counter() - t0
@@ -476,7 +558,7 @@ def train(
         curve.append(row)
         if last:
             break
-    return {"agent": agent, "curve": curve, "evaluate": evaluate}
+    return {"agent": agent, "curve": curve, "evaluate": evaluate, "devices": mesh.devices.size}
 
 
 def delay_stress(params: MorphGapParams, agent: Agent, evaluate, n: int) -> list[dict[str, Any]]:
@@ -533,6 +615,12 @@ def parse(argv: list[str] | None) -> argparse.Namespace:
         help="training reward weights (RewardWeights); evaluation counts successes only",
     )
     ap.add_argument("--smoke", action="store_true", help="a tiny run end to end")
+    ap.add_argument(
+        "--devices",
+        type=int,
+        default=2,
+        help="CPU devices (cores) to split the envs over (jax_num_cpu_devices)",
+    )
     for f, default in Config._field_defaults.items():
         name = "--" + f.replace("_", "-")
         if isinstance(default, bool):
@@ -547,6 +635,7 @@ def main(argv: list[str] | None = None) -> dict:
     args = parse(argv)
     if args.x64:
         jax.config.update("jax_enable_x64", True)
+    use_cpu_devices(args.devices)
     cfg = Config(**{f: getattr(args, f) for f in Config._fields})
     eval_params = MorphGapParams()
     train_kw: dict[str, Any] = {}
@@ -564,7 +653,7 @@ def main(argv: list[str] | None = None) -> dict:
         minutes, stress_n = 0.0, 2
     params = MorphGapParams(**{**_kwargs_of(eval_params), **train_kw})
     t0 = time.perf_counter()
-    res = train(params, eval_params, cfg, minutes, args.seed)
+    res = train(params, eval_params, cfg, minutes, args.seed, args.devices)
     train_s = time.perf_counter() - t0
     final = success_of(res["evaluate"], res["agent"].act, cfg.final_episodes)
     print(f"final held-out success {final['success']:.3f} {final['wilson95']}", flush=True)
@@ -577,6 +666,7 @@ def main(argv: list[str] | None = None) -> dict:
         "held_out_seed": HELD_OUT_SEED,
         "x64": bool(jax.config.read("jax_enable_x64")),
         "train_overrides": {k: str(v) for k, v in train_kw.items()},
+        "devices": res["devices"],
         "train_wall_s": train_s,
         "final_held_out": final,
         "load_avg_end": os.getloadavg(),
@@ -585,6 +675,17 @@ def main(argv: list[str] | None = None) -> dict:
     write(args.out, res["curve"], stress, meta)
     eqx.tree_serialise_leaves(args.out / "agent.eqx", res["agent"])
     return {"curve": res["curve"], "stress": stress, "meta": meta, "final": final}
+
+
+def use_cpu_devices(n: int) -> None:
+    """Ask JAX for ``n`` CPU devices (one per core to use); a no-op once JAX has started.
+
+    ``jax_num_cpu_devices`` only takes effect before JAX's first computation; a process that
+    already ran JAX (a test session) keeps the devices it has, and :func:`make_mesh` uses as
+    many of them as it can.
+    """
+    with contextlib.suppress(RuntimeError):  # the backend is up already: keep its devices
+        jax.config.update("jax_num_cpu_devices", n)
 
 
 def _kwargs_of(p: MorphGapParams) -> dict[str, Any]:
