@@ -394,29 +394,108 @@ def _segment_params(p0: Array, p1: Array, q0: Array, q1: Array) -> tuple[Array, 
 _CORNERS = jnp.array(
     [[sx, sy, sz] for sx in (-1.0, 1.0) for sy in (-1.0, 1.0) for sz in (-1.0, 1.0)]
 )
-_EDGES = [(i, j) for i in range(8) for j in range(i + 1, 8) if bin(i ^ j).count("1") == 1]
 
 
-def _corners(center: Array, rot: Array, half: Array) -> Array:
-    """The 8 vertices (..., 8, 3) of oriented boxes."""
-    loc = _CORNERS * half[..., None, :]
-    return center[..., None, :] + jnp.einsum("...ij,...kj->...ki", rot, loc)
+# the 4 edges of a box along each axis: start corners (sign -1 on that axis), shape (3, 4)
+_EDGE_STARTS = jnp.array(
+    [[k for k in range(8) if not (k >> (2 - ax)) & 1] for ax in range(3)], dtype=jnp.int32
+)
 
 
-def _sat(ca: Array, ra: Array, ha: Array, cb: Array, rb: Array, hb: Array) -> Array:
-    """Largest separation of two oriented boxes over the 15 separating axes (m, (...))."""
-    axes_a, axes_b = ra.swapaxes(-1, -2), rb.swapaxes(-1, -2)  # rows: the boxes' axes
-    cross = jnp.cross(axes_a[..., :, None, :], axes_b[..., None, :, :])
-    cross = cross.reshape((*cross.shape[:-3], 9, 3))
-    length = _norm(cross)
+def _in_frame(rb: Array, v: Array) -> Array:
+    """``rb^T v`` for vectors ``v`` (..., 3) or matrices (..., 3, 3), products written out."""
+    if v.ndim == rb.ndim:
+        return jnp.sum(rb[..., :, :, None] * v[..., :, None, :], -3)
+    return jnp.sum(rb * v[..., :, None], -2)
+
+
+def _sat_local(c: Array, r: Array, ha: Array, hb: Array) -> Array:
+    """:func:`_sat` in ``b``'s frame (m, (...)).
+
+    ``a`` at ``c`` with axes the columns of ``r`` (a rotation), ``b`` at the origin along the
+    axes. The 15 separations in closed form (Gottschalk, Lin and Manocha, "OBBTree", SIGGRAPH
+    1996, the OBB overlap test): along ``b``'s axis ``j``, ``a``'s axis ``i`` and their cross
+    product ``e_j x a_i``, the last divided by its length ``|e_j x a_i|``.
+    """
+    ar = jnp.abs(r)  # ar[j, i] = |e_j . a_i|
+    gap_b = jnp.abs(c) - hb - jnp.sum(ar * ha[..., None, :], -1)
+    gap_a = jnp.abs(jnp.sum(r * c[..., :, None], -2)) - ha - jnp.sum(ar * hb[..., :, None], -2)
+    # rows j + 1 and j + 2, columns i + 1 and i + 2 (mod 3)
+    r1, r2 = jnp.roll(r, -1, -2), jnp.roll(r, -2, -2)
+    ar1, ar2 = jnp.abs(r1), jnp.abs(r2)
+    c1, c2 = jnp.roll(c, -1, -1)[..., :, None], jnp.roll(c, -2, -1)[..., :, None]
+    h1, h2 = jnp.roll(hb, -1, -1)[..., :, None], jnp.roll(hb, -2, -1)[..., :, None]
+    g1, g2 = jnp.roll(ha, -1, -1)[..., None, :], jnp.roll(ha, -2, -1)[..., None, :]
+    num = jnp.abs(c2 * r1 - c1 * r2)  # |(e_j x a_i) . c| = |(a_i x c)_j|
+    rad = h1 * ar2 + h2 * ar1 + g1 * jnp.roll(ar, -2, -1) + g2 * jnp.roll(ar, -1, -1)
+    length = _norm(jnp.stack([r1, r2], -1))
     ok = length > 1e-9
-    cross = cross / jnp.where(ok, length, 1.0)[..., None]
-    axes = jnp.concatenate([axes_a, axes_b, cross], -2)  # (..., 15, 3)
-    gap = jnp.abs(jnp.sum(axes * (cb - ca)[..., None, :], -1))
-    gap -= jnp.sum(ha[..., None, :] * jnp.abs(jnp.einsum("...ji,...kj->...ki", ra, axes)), -1)
-    gap -= jnp.sum(hb[..., None, :] * jnp.abs(jnp.einsum("...ji,...kj->...ki", rb, axes)), -1)
-    valid = jnp.concatenate([jnp.ones((*ok.shape[:-1], 6), bool), ok], -1)
-    return jnp.max(jnp.where(valid, gap, -jnp.inf), -1)
+    gap_x = jnp.where(ok, (num - rad) / jnp.where(ok, length, 1.0), -jnp.inf)
+    return jnp.maximum(
+        jnp.maximum(jnp.max(gap_b, -1), jnp.max(gap_a, -1)), jnp.max(gap_x, (-2, -1))
+    )
+
+
+def _edge_params(p0: Array, da: Array, hb: Array) -> tuple[Array, Array]:
+    """Closest-point parameters of ``a``'s 12 edges and ``b``'s 12 in ``b``'s frame.
+
+    Ericson 2005, 5.1.9 (:func:`_segment_params`) with ``b``'s edges along the coordinate
+    axes: ``a``'s edge ``(i, m)`` starts at ``p0[..., i, m, :]`` with direction ``da[..., i, :]``,
+    ``b``'s edge ``(j, n)`` at its corner ``_EDGE_STARTS[j, n]`` times ``hb`` with direction
+    ``2 hb_j e_j``. The per-direction products (``a``, ``b``, ``e``, the denominator) are
+    formed once per axis pair instead of per edge pair. Shapes (..., 3, 4, 3, 4).
+    """
+    eye = jnp.eye(3, dtype=hb.dtype)
+    q0 = _CORNERS[_EDGE_STARTS] * hb[..., None, None, :]  # (..., 3, 4, 3)
+    db = 2.0 * hb[..., :, None] * eye  # (..., 3, 3): b's edge directions
+    a = jnp.sum(da * da, -1)[..., :, None, None, None]  # (..., 3, 1, 1, 1)
+    e = jnp.sum(db * db, -1)[..., None, None, :, None]  # (..., 1, 1, 3, 1)
+    b = (da * 2.0 * hb[..., None, :])[..., :, None, :, None]  # d_a . d_b: (..., 3, 1, 3, 1)
+    # c = d_a . (p0 - q0), f = d_b . (p0 - q0) = 2 hb_j (p0_j + hb_j) (b's starts at -hb_j)
+    c = (
+        jnp.sum(da[..., :, None, :] * p0, -1)[..., :, :, None, None]
+        - jnp.sum(da[..., :, None, None, :] * q0[..., None, :, :, :], -1)[..., :, None, :, :]
+    )
+    hb3 = hb[..., None, None, :]
+    f = (2.0 * hb3 * (p0 + hb3))[..., :, :, :, None]
+    tiny = 1e-30
+    a_ok, e_ok = a > tiny, e > tiny
+    inv_a, inv_e = 1.0 / jnp.where(a_ok, a, 1.0), 1.0 / jnp.where(e_ok, e, 1.0)
+    denom = a * e - b * b
+    par = denom <= 1e-12 * a * e + tiny
+    inv_d = 1.0 / jnp.where(par, 1.0, denom)
+    s = jnp.where(par | ~a_ok, 0.0, jnp.clip((b * f - c * e) * inv_d, 0.0, 1.0))
+    t = jnp.where(e_ok, (b * s + f) * inv_e, 0.0)
+    s_low = jnp.where(a_ok, jnp.clip(-c * inv_a, 0.0, 1.0), 0.0)
+    s_high = jnp.where(a_ok, jnp.clip((b - c) * inv_a, 0.0, 1.0), 0.0)
+    s = jnp.where(t < 0, s_low, jnp.where(t > 1, s_high, s))
+    return s, jnp.clip(t, 0.0, 1.0)
+
+
+def _box_box_local(c: Array, r: Array, ha: Array, hb: Array) -> Array:
+    """:func:`box_box_distance` in ``b``'s frame (m, (...)).
+
+    Box ``a`` at ``c`` with axes the columns of ``r``, box ``b`` at the origin along the axes.
+    """
+    sat = _sat_local(c, r, ha, hb)
+    va = c[..., None, :] + jnp.sum(
+        (_CORNERS * ha[..., None, :])[..., :, None, :] * r[..., None, :, :], -1
+    )
+    vb = _CORNERS * hb[..., None, :] - c[..., None, :]  # b's corners relative to a, b's frame
+    vb_a = jnp.sum(r[..., None, :, :] * vb[..., :, :, None], -2)  # in a's frame
+    d_vert = jnp.minimum(
+        jnp.min(_sdf_local(va, hb[..., None, :]), -1),
+        jnp.min(_sdf_local(vb_a, ha[..., None, :]), -1),
+    )
+    p0 = va[..., _EDGE_STARTS, :]  # (..., 3, 4, 3)
+    da = 2.0 * ha[..., :, None] * r.swapaxes(-1, -2)  # (..., 3, 3): a's edge directions
+    s, t = _edge_params(_sg(p0), _sg(da), _sg(hb))
+    q0 = _CORNERS[_EDGE_STARTS] * hb[..., None, None, :]
+    db = 2.0 * hb[..., :, None] * jnp.eye(3, dtype=hb.dtype)
+    pa = p0[..., :, :, None, None, :] + s[..., None] * da[..., :, None, None, None, :]
+    pb = q0[..., None, None, :, :, :] + t[..., None] * db[..., None, None, :, None, :]
+    d_edge = jnp.min(_norm(pa - pb), (-4, -3, -2, -1))
+    return jnp.where(sat > 0, jnp.minimum(d_vert, d_edge), sat)
 
 
 @jax.jit
@@ -434,26 +513,14 @@ def box_box_distance(
     normals of each box and the cross products of their edges), exact for boxes. Apart: the
     exact distance, the least of the 16 vertex-box distances and the 144 edge-edge distances
     (a closest pair of points always has a vertex or an edge-edge pair, Ericson 2005, 5.2).
+    Everything is computed in ``b``'s frame, where ``b``'s edges lie along the axes (the
+    separating-axis values in closed form, :func:`_sat_local`), so ``rot_a`` and ``rot_b``
+    must be rotations; their gradients are those along rotations.
     """
     ca, ra, ha, cb, rb, hb = map(jnp.asarray, (center_a, rot_a, half_a, center_b, rot_b, half_b))
     shape = jnp.broadcast_shapes(ca.shape[:-1], ha.shape[:-1], cb.shape[:-1], hb.shape[:-1])
-    ca, cb = jnp.broadcast_to(ca, (*shape, 3)), jnp.broadcast_to(cb, (*shape, 3))
     ha, hb = jnp.broadcast_to(ha, (*shape, 3)), jnp.broadcast_to(hb, (*shape, 3))
-    ra, rb = jnp.broadcast_to(ra, (*shape, 3, 3)), jnp.broadcast_to(rb, (*shape, 3, 3))
-    sat = _sat(ca, ra, ha, cb, rb, hb)
-    va, vb = _corners(ca, ra, ha), _corners(cb, rb, hb)
-    d_vert = jnp.minimum(
-        jnp.min(
-            point_box_distance(va, cb[..., None, :], rb[..., None, :, :], hb[..., None, :]), -1
-        ),
-        jnp.min(
-            point_box_distance(vb, ca[..., None, :], ra[..., None, :, :], ha[..., None, :]), -1
-        ),
-    )
-    i0 = jnp.array([i for i, _ in _EDGES])
-    i1 = jnp.array([j for _, j in _EDGES])
-    ea0, ea1 = va[..., i0, None, :], va[..., i1, None, :]
-    eb0, eb1 = vb[..., None, i0, :], vb[..., None, i1, :]
-    d_edge = jnp.min(segment_segment_distance(ea0, ea1, eb0, eb1), (-2, -1))
-    apart = jnp.minimum(d_vert, d_edge)
-    return jnp.where(sat > 0, apart, sat)
+    rb = jnp.broadcast_to(rb, (*shape, 3, 3))
+    c = jnp.broadcast_to(_in_frame(rb, ca - cb), (*shape, 3))
+    r = jnp.broadcast_to(_in_frame(rb, jnp.broadcast_to(ra, (*shape, 3, 3))), (*shape, 3, 3))
+    return _box_box_local(c, r, ha, hb)
