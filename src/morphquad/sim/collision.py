@@ -22,9 +22,10 @@ of an obstacle and the closest pair is among the refined ones, and a lower bound
 (never above the exact value of :func:`morphquad.world.vehicle_clearance`). In a single run the
 exact step is skipped (``lax.cond``) on the samples where every bound exceeds
 :data:`EXACT_WITHIN`. Under ``vmap`` (a batch of ``B``) it runs on the near envs only: none
-near, skipped; at most ``ceil(B /`` :data:`COMPACT_DIVISOR` ``)``, those envs are gathered into
-that many slots and only they are refined; more, the whole batch is refined. Each env gets the
-very value a single run would (the same function on the same inputs).
+near, skipped; up to :data:`WHOLE_BATCH_ABOVE` of the batch, those envs are gathered in chunks
+of ``ceil(B /`` :data:`COMPACT_DIVISOR` ``)`` and only they are refined; more, the whole batch
+is refined. Each env gets the very value a single run would (the same function on the same
+inputs).
 
 Everything is jit-, vmap- and grad-able with respect to the vehicle's and the walls' parameters.
 """
@@ -57,6 +58,7 @@ __all__ = [
     "COMPACT_DIVISOR",
     "EXACT_WITHIN",
     "REFINED_PIECES",
+    "WHOLE_BATCH_ABOVE",
     "SampleClearance",
     "clearance_bounds",
     "sample_clearance",
@@ -68,8 +70,11 @@ EXACT_WITHIN = 0.5
 REFINED_PIECES = 2
 """Nearest pieces (by bound) of each part whose exact distance is computed."""
 COMPACT_DIVISOR = 8
-"""Under ``vmap`` over ``B`` envs, the exact step runs on ``ceil(B / COMPACT_DIVISOR)``
-gathered envs (at least one) when no more are near; on the whole batch otherwise."""
+"""Under ``vmap`` over ``B`` envs, the exact step runs on the near envs gathered in chunks of
+``ceil(B / COMPACT_DIVISOR)`` (at least one)."""
+WHOLE_BATCH_ABOVE = 0.5
+"""Fraction of a vmapped batch near an obstacle above which the exact step runs on the whole
+batch (one pass) instead of in chunks of the near envs."""
 SEGMENT_ITERATIONS = 24
 """Golden-section iterations along an arm: within ``L 0.618^24 = 9.6e-6 L`` of the minimum
 (2 um on a 0.2 m arm)."""
@@ -227,10 +232,11 @@ def _batched_gate_rule(axis_size: int, in_batched: Any, args: _Args) -> tuple[Ar
 
     A plain ``lax.cond`` would become a select running the exact step for every env. Here
     the envs with a bound under :data:`EXACT_WITHIN` are counted: none, the bounds are
-    returned; at most :func:`_compact_slots` of the batch, their inputs are gathered into that
-    many slots, the exact step runs on the slots and the results are scattered back; more,
-    the exact step runs on the whole batch. Every row is :func:`_refine`'s value on that
-    env's inputs if it is near and its bounds otherwise, as :func:`_cond_refine` gives it.
+    returned; up to :data:`WHOLE_BATCH_ABOVE` of the batch, their inputs are gathered, in
+    chunks of :func:`_compact_slots` envs (a loop of ``ceil(count / slots)`` trips), the exact
+    step runs on each chunk and the results are scattered back; more, the exact step runs on
+    the whole batch. Every row is :func:`_refine`'s value on that env's inputs if it is near
+    and its bounds otherwise, as :func:`_cond_refine` gives it.
     """
     batched = [bool(b) for b in jax.tree_util.tree_leaves(in_batched)]
     axes = jax.tree_util.tree_unflatten(
@@ -242,22 +248,30 @@ def _batched_gate_rule(axis_size: int, in_batched: Any, args: _Args) -> tuple[Ar
         bound = jnp.broadcast_to(bound, (axis_size, *bound.shape))
     slots = _compact_slots(axis_size)
     exact = jax.vmap(lambda x: _refine(*x), in_axes=(axes,))
+    count = jnp.sum(near.astype(jnp.int32))
 
     def skip(a: _Args) -> Array:
         return bound
 
-    def compact(a: _Args) -> Array:
-        # near rows first, in order; unused slots hold row axis_size (dropped on scatter)
-        (idx,) = jnp.nonzero(near, size=slots, fill_value=axis_size)
-        sub = exact(_take(a, batched, jnp.minimum(idx, axis_size - 1)))
-        return bound.at[idx].set(sub, mode="drop")
+    def chunks(a: _Args) -> Array:
+        # near rows first, in order, then row axis_size (out of range: dropped on scatter)
+        (order,) = jnp.nonzero(near, size=axis_size + slots, fill_value=axis_size)
+
+        def chunk(i: Array, out: Array) -> Array:
+            idx = jax.lax.dynamic_slice_in_dim(order, i * slots, slots)
+            sub = exact(_take(a, batched, jnp.minimum(idx, axis_size - 1)))
+            return out.at[idx].set(sub, mode="drop")
+
+        n_chunks = (count + slots - 1) // slots
+        out: Array = jax.lax.fori_loop(0, n_chunks, chunk, bound)
+        return out
 
     def whole(a: _Args) -> Array:
         return jnp.where(near[:, None, None], exact(a), bound)
 
-    count = jnp.sum(near.astype(jnp.int32))
-    branch = jnp.where(count == 0, 0, jnp.where(count <= slots, 1, 2))
-    out: Array = jax.lax.switch(branch, [skip, compact, whole], args)
+    most = int(WHOLE_BATCH_ABOVE * axis_size)
+    branch = jnp.where(count == 0, 0, jnp.where(count <= max(most, slots), 1, 2))
+    out: Array = jax.lax.switch(branch, [skip, chunks, whole], args)
     return out, True
 
 
