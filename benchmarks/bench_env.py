@@ -37,6 +37,7 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 OUT = HERE / "results_env.json"
 N_ENVS = 256
+TARGET = 40_000  # env-steps/s, the issue's throughput target (256 envs, 2 cores)
 
 
 def _merge(section: str, data: dict) -> None:
@@ -50,54 +51,175 @@ def _merge(section: str, data: dict) -> None:
     OUT.write_text(json.dumps(res, indent=2) + "\n")
 
 
-def throughput(dtype: str, steps: int = 20, default_pipeline: bool = False) -> dict:
-    import equinox as eqx
+def _cpu_s() -> float:
+    r = resource.getrusage(resource.RUSAGE_SELF)
+    return r.ru_utime + r.ru_stime
+
+
+def _timed(f, state, steps: int, repeats: int = 3) -> tuple[float, float]:
+    """Best wall time of ``steps`` calls of ``f`` from ``state``, and its processor/wall."""
     import jax
 
-    if dtype == "float64":
-        jax.config.update("jax_enable_x64", True)
+    best, ratio = float("inf"), 0.0
+    for _ in range(repeats):
+        s = state
+        t0, c0 = time.perf_counter(), _cpu_s()
+        for _ in range(steps):
+            o, s, *_ = f(s)
+        jax.block_until_ready(o)
+        wall = time.perf_counter() - t0
+        if wall < best:
+            best, ratio = wall, (_cpu_s() - c0) / wall
+    return best, ratio
+
+
+def _rollout_fn(p, devices):
+    """The scripted baseline with autoreset: one batched, compiled agent step of the mix.
+
+    Each device's block resets its ended envs (``lax.cond``: only when one has ended), as the
+    PPO example's rollout and ``MorphGapVectorEnv`` do.
+    """
+    import jax
     import jax.numpy as jnp
 
-    from morphquad.envs import MorphGapParams, reset, step
+    from morphquad.envs import MorphGapParams, reset, shard_batched, step
+    from morphquad.envs.baseline import ScriptedPolicy, scripted_policy, scripted_shape
+
+    pol = ScriptedPolicy(jnp.asarray(scripted_shape(MorphGapParams())))
+    v_step = jax.vmap(lambda k, s, o: step(k, s, scripted_policy(pol, o, p), p))
+    v_reset = jax.vmap(lambda k: reset(k, p))
+
+    def block_step(keys, obs, state):
+        ks = jax.vmap(jax.random.split)(keys)
+        obs2, st2, _, term, trunc, info = v_step(ks[:, 0], state, obs)
+        done = term | trunc
+
+        def fresh(carry):  # the next episode, taken where this one ended
+            obs0, st0 = v_reset(ks[:, 1])
+
+            def pick(a, b):
+                return jnp.where(done.reshape((-1,) + (1,) * (a.ndim - 1)), a, b)
+
+            return jax.tree_util.tree_map(pick, (obs0, st0), carry)
+
+        obs2, st2 = jax.lax.cond(jnp.any(done), fresh, lambda c: c, (obs2, st2))
+        return obs2, st2, done, info["success"], info["clearance"]
+
+    return shard_batched(block_step, devices)
+
+
+def _rollout(p, devices, reset_fn, warmup: int, steps: int) -> dict:
+    """Rollout case: warm-up ``warmup`` agent steps from reset, then ``steps`` timed ones."""
+    import jax
+    import numpy as np
+
+    from morphquad.sim.collision import EXACT_WITHIN
+
+    f = _rollout_fn(p, devices)
+    keys0 = jax.random.split(jax.random.PRNGKey(1), N_ENVS)
+    obs, st = reset_fn(keys0)
+    base = jax.random.PRNGKey(2)
+    t0 = time.perf_counter()
+    out = f(jax.random.split(jax.random.fold_in(base, 0), N_ENVS), obs, st)
+    jax.block_until_ready(out[0])
+    compile_s = time.perf_counter() - t0
+    obs, st = out[0], out[1]
+    for i in range(1, warmup):
+        obs, st, *_ = f(jax.random.split(jax.random.fold_in(base, i), N_ENVS), obs, st)
+    keys = [jax.random.split(jax.random.fold_in(base, warmup + i), N_ENVS) for i in range(steps)]
+    jax.block_until_ready((obs, keys))
+    rows = []
+    t0, c0 = time.perf_counter(), _cpu_s()
+    for k in keys:
+        obs, st, done, ok, clr = f(k, obs, st)
+        rows.append((done, ok, clr))
+    jax.block_until_ready(obs)
+    wall = time.perf_counter() - t0
+    cpu = _cpu_s() - c0
+    done, ok, clr = (np.stack([np.asarray(r[j]) for r in rows]) for j in range(3))
+    near = clr < EXACT_WITHIN  # (steps, envs): the clearance's exact step for this env
+    blocks = near.reshape(steps, len(devices), -1).any(axis=2)  # per device's block
+    return {
+        "compile_s": compile_s,
+        "env_steps_per_s": N_ENVS * steps / wall,
+        "warmup_steps": warmup,
+        "timed_steps": steps,
+        "cpu_per_wall": cpu / wall,
+        "episodes_ended": int(done.sum()),
+        "successes": int(ok.sum()),
+        "fraction_envs_near_wall": float(near.mean()),
+        "fraction_steps_exact_branch_per_block": float(blocks.mean()),
+    }
+
+
+def throughput(
+    dtype: str,
+    n_devices: int = 1,
+    steps: int = 20,
+    rollout: tuple[int, int] = (200, 100),
+    default_pipeline: bool = False,
+) -> dict:
+    """Env-steps/s at 256 envs on ``n_devices`` CPU devices (one: plain vmap)."""
+    import jax
+
+    # before morphquad is imported: importing it builds arrays, which starts JAX's backend
+    jax.config.update("jax_num_cpu_devices", n_devices)
+    if dtype == "float64":
+        jax.config.update("jax_enable_x64", True)
+    import equinox as eqx
+    import jax.numpy as jnp
+
+    from morphquad.envs import MorphGapParams, reset, shard_vmap, step
     from morphquad.scalarize import FAST_COMPILE_OPTIONS
 
-    out: dict = {"dtype": dtype, "n_envs": N_ENVS, "load_avg_start": os.getloadavg()[0]}
+    devices = jax.local_devices()
+    assert len(devices) == n_devices, devices
+    out: dict = {
+        "dtype": dtype,
+        "n_envs": N_ENVS,
+        "n_devices": n_devices,
+        "batching": "jax.shard_map over the env axis" if n_devices > 1 else "jax.vmap",
+        "load_avg_start": os.getloadavg()[0],
+        "load_avg_start_1_5_15": list(os.getloadavg()),
+    }
     p = MorphGapParams()
     keys = jax.random.split(jax.random.PRNGKey(0), N_ENVS)
-    obs, st = jax.jit(jax.vmap(reset, in_axes=(0, None)))(keys, p)
+    reset_fn = shard_vmap(lambda k: reset(k, p), devices)
+    obs, st = reset_fn(keys)
     acts = jnp.zeros((N_ENVS, p.action_dim), obs.dtype)
     # every env 0.4 m before the wall's plane: the clearance's exact step runs at every sample
-    # (it runs for the whole batch as soon as one env is within EXACT_WITHIN of the wall)
+    # (it runs for the whole batch, or device's block, once one env is within EXACT_WITHIN)
     pos = st.sim.plant.pos_w.at[:, 0].set(st.episode.opening[:, 0] - 0.4)
     near = eqx.tree_at(lambda s: s.sim.plant.pos_w, st, pos)
     pipelines = [("fast_compile", FAST_COMPILE_OPTIONS)]
     if default_pipeline:
         pipelines.append(("default_pipeline", None))
     for name, opts in pipelines:
-        f = jax.jit(jax.vmap(step, in_axes=(0, 0, 0, None)), compiler_options=opts)
+        g = shard_vmap(lambda k, s, a: step(k, s, a, p), devices, compiler_options=opts)
+
+        def f(s, g=g):
+            return g(keys, s, acts)
+
         t0 = time.perf_counter()
-        o, s2, *_ = f(keys, st, acts, p)
+        o, *_ = f(st)
         jax.block_until_ready(o)
         compile_s = time.perf_counter() - t0
-        rates = {}
-        for case, start in (("far", st), ("near_wall", near)):
-            best = float("inf")
-            for _ in range(3):
-                s = start
-                t0 = time.perf_counter()
-                for _ in range(steps):
-                    o, s, *_ = f(keys, s, acts, p)
-                jax.block_until_ready(o)
-                best = min(best, time.perf_counter() - t0)
-            rates[case] = N_ENVS * steps / best
+        (far_s, far_cpu), (near_s, near_cpu) = _timed(f, st, steps), _timed(f, near, steps)
         out[name] = {
             "compile_s": compile_s,
-            "env_steps_per_s": rates["far"],
-            "physics_steps_per_s": rates["far"] * 20,
-            "env_steps_per_s_near_wall": rates["near_wall"],
+            "env_steps_per_s": N_ENVS * steps / far_s,
+            "physics_steps_per_s": N_ENVS * steps / far_s * 20,
+            "env_steps_per_s_near_wall": N_ENVS * steps / near_s,
+            "cpu_per_wall_far": far_cpu,
+            "cpu_per_wall_near_wall": near_cpu,
             "obs_dtype": str(o.dtype),
         }
+    if rollout[1] > 0:
+        r = _rollout(p, devices, reset_fn, *rollout)
+        out["fast_compile"]["env_steps_per_s_rollout"] = r["env_steps_per_s"]
+        out["fast_compile"]["rollout"] = r
     out["load_avg_end"] = os.getloadavg()[0]
+    out["load_avg_end_1_5_15"] = list(os.getloadavg())
     return out
 
 
@@ -208,6 +330,59 @@ def _child(args: list[str]) -> dict:
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
+def _opt(argv: list[str], name: str, default: int) -> int:
+    return int(argv[argv.index(name) + 1]) if name in argv else default
+
+
+def _code_state() -> dict:
+    """The commit measured and the source files that differed from it (a shared checkout)."""
+
+    def git(*a: str) -> str:
+        r = subprocess.run(["git", *a], cwd=HERE.parent, capture_output=True, text=True)
+        return r.stdout.strip()
+
+    return {
+        "commit": git("rev-parse", "--short", "HEAD"),
+        "modified_src": git("status", "--short", "--", "src").splitlines(),
+        "utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+    }
+
+
+def _throughput_section(argv: list[str]) -> None:
+    """Every dtype on 1 and 2 CPU devices, each in its own process, one after the other."""
+    extra = ["--default-pipeline"] if "--default-pipeline" in argv else []
+    for name in ("--warmup", "--rollout-steps"):
+        if name in argv:
+            extra += [name, str(_opt(argv, name, 0))]
+    devices = (
+        [int(d) for d in (argv[argv.index("--devices") + 1].split(","))]
+        if ("--devices" in argv)
+        else [1, 2]
+    )
+    dtypes = [d for d in ("float32", "float64") if d in argv] or ["float32", "float64"]
+    res = json.loads(OUT.read_text()) if OUT.exists() else {}
+    data = dict(res.get("throughput", {}))
+    data["target_env_steps_per_s"] = TARGET
+    data["code"] = _code_state()
+    for n in devices:
+        for d in dtypes:
+            key = d if n == 1 else f"{d}_{n}_devices"
+            data[key] = _child(["throughput", d, str(n), *extra])
+            r = data[key]
+            if "error" not in r:
+                fc = r["fast_compile"]
+                print(
+                    f"{key}: far {fc['env_steps_per_s']:.0f}, near_wall "
+                    f"{fc['env_steps_per_s_near_wall']:.0f}, rollout "
+                    f"{fc.get('env_steps_per_s_rollout', float('nan')):.0f} env-steps/s "
+                    f"(load {r['load_avg_start']:.2f} -> {r['load_avg_end']:.2f})",
+                    flush=True,
+                )
+            else:
+                print(key, r["error"], flush=True)
+            _merge("throughput", data)
+
+
 def main() -> None:
     argv = sys.argv[1:]
     if argv and argv[0] == "--child":
@@ -216,7 +391,13 @@ def main() -> None:
 
         warnings.simplefilter("ignore")  # the reference vehicle's clearance warning
         if kind == "throughput":
-            print(json.dumps(throughput(arg, default_pipeline="--default-pipeline" in argv)))
+            res = throughput(
+                arg,
+                n_devices=int(argv[3]),
+                rollout=(_opt(argv, "--warmup", 200), _opt(argv, "--rollout-steps", 100)),
+                default_pipeline="--default-pipeline" in argv,
+            )
+            print(json.dumps(res))
         elif kind == "baseline":
             print(json.dumps(baseline(int(arg))))
         elif kind == "rigid":
@@ -233,12 +414,7 @@ def main() -> None:
         "mc-compile",
     ]
     if "throughput" in sections:
-        extra = ["--default-pipeline"] if "--default-pipeline" in argv else []
-        _merge(
-            "throughput",
-            {d: _child(["throughput", d, *extra]) for d in ("float32", "float64")},
-        )
-        print(json.dumps(json.loads(OUT.read_text())["throughput"], indent=1))
+        _throughput_section(argv)
     if "baseline" in sections:
         _merge("baseline", _child(["baseline", str(episodes)]))
         print(json.dumps(json.loads(OUT.read_text())["baseline"], indent=1))

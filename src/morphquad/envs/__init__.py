@@ -20,7 +20,7 @@ from .core import (
     step,
     true_observation,
 )
-from .parallel import BatchedEnv, batched, shard_vmap, use_cpu_devices
+from .parallel import BatchedEnv, batched, shard_batched, shard_vmap, use_cpu_devices
 from .params import ActionMode, MorphGapParams, RewardWeights
 
 __all__ = [
@@ -37,6 +37,7 @@ __all__ = [
     "observation",
     "rates_control",
     "reset",
+    "shard_batched",
     "shard_vmap",
     "step",
     "true_observation",

@@ -7,7 +7,8 @@ device's share of the envs on its own core. Each env is computed exactly as unde
 ``vmap`` (the envs never interact); only the batch is cut into ``len(devices)`` equal blocks.
 
 * :func:`shard_vmap` batches any per-env function this way (every argument and result has the
-  env axis first);
+  env axis first); :func:`shard_batched` splits a function written for a batch (each device
+  runs it on its block);
 * :func:`batched` gives the task's batched, compiled ``reset`` and ``step``
   (:class:`BatchedEnv`); :class:`morphquad.envs.gym.MorphGapVectorEnv` uses it.
 
@@ -36,6 +37,7 @@ __all__ = [
     "batched",
     "check_batch",
     "resolve_devices",
+    "shard_batched",
     "shard_vmap",
     "use_cpu_devices",
 ]
@@ -121,6 +123,57 @@ def check_batch(n_envs: int, n_devices: int) -> None:
         )
 
 
+def shard_batched(
+    batch_fun: Callable[..., Any],
+    devices: Sequence[Any] | None = None,
+    compiler_options: dict[str, Any] | None = FAST_COMPILE_OPTIONS,
+) -> Callable[..., Any]:
+    """A batch-level function, jitted, with its batch split over ``devices`` by ``jax.shard_map``.
+
+    Each device runs ``batch_fun`` on its own block of ``n_envs / len(devices)`` envs, so
+    ``batch_fun`` may look at its whole block (e.g. a ``lax.cond`` on "any env done"), but
+    never at the other devices' envs.
+
+    Args:
+        batch_fun: a function of arrays with the env axis first (every argument and result is
+            a pytree of ``(n, ...)`` arrays), e.g. ``jax.vmap(fun)``.
+        devices: the devices (:func:`resolve_devices`; None: all local ones). With one
+            device the result is plain ``jax.jit(batch_fun)``.
+        compiler_options: XLA options of the compile (default
+            :data:`~morphquad.scalarize.FAST_COMPILE_OPTIONS`).
+
+    Returns:
+        The jitted function: every argument has the env axis first, ``(n_envs, ...)``, with
+        ``n_envs`` a multiple of the device count (else :class:`ConfigError`); every result
+        has it first, split over the devices (``NamedSharding`` on the ``ENV_AXIS`` mesh axis).
+    """
+    devs = resolve_devices(devices)
+    if len(devs) == 1:
+        return jax.jit(batch_fun, compiler_options=compiler_options)
+    mesh = Mesh(np.asarray(devs, dtype=object), (ENV_AXIS,))
+    # check_vma=False: the step's scans carry values that are the same on every device
+    # (constants of the model) next to per-env ones, which the varying-axes check rejects
+    sharded = jax.shard_map(
+        batch_fun,
+        mesh=mesh,
+        in_specs=PartitionSpec(ENV_AXIS),
+        out_specs=PartitionSpec(ENV_AXIS),
+        check_vma=False,
+    )
+    jitted = jax.jit(sharded, compiler_options=compiler_options)
+    split = NamedSharding(mesh, PartitionSpec(ENV_AXIS))
+
+    def run(*args: Any) -> Any:
+        leaves = jax.tree_util.tree_leaves(args)
+        if leaves:
+            check_batch(int(np.shape(leaves[0])[0]), len(devs))
+        # every argument split the same way (a no-op for this function's own results): one
+        # compile, whether the arguments come from NumPy, one device or an earlier call
+        return jitted(*jax.device_put(args, split))
+
+    return run
+
+
 def shard_vmap(
     fun: Callable[..., Any],
     devices: Sequence[Any] | None = None,
@@ -136,38 +189,11 @@ def shard_vmap(
             :data:`~morphquad.scalarize.FAST_COMPILE_OPTIONS`).
 
     Returns:
-        The jitted batched function: every argument has the env axis first, ``(n_envs, ...)``,
-        with ``n_envs`` a multiple of the device count (else :class:`ConfigError` at the first
-        call); every result has it first, split over the devices (``NamedSharding`` on the
-        ``ENV_AXIS`` mesh axis).
+        The jitted batched function (:func:`shard_batched` of ``jax.vmap(fun)``): every
+        argument has the env axis first, ``(n_envs, ...)``, with ``n_envs`` a multiple of the
+        device count (else :class:`ConfigError` at the call); every result has it first.
     """
-    devs = resolve_devices(devices)
-    vfun = jax.vmap(fun)
-    if len(devs) == 1:
-        return jax.jit(vfun, compiler_options=compiler_options)
-    mesh = Mesh(np.asarray(devs, dtype=object), (ENV_AXIS,))
-    # check_vma=False: the step's scans carry values that are the same on every device
-    # (constants of the model) next to per-env ones, which the varying-axes check rejects
-    sharded = jax.shard_map(
-        vfun,
-        mesh=mesh,
-        in_specs=PartitionSpec(ENV_AXIS),
-        out_specs=PartitionSpec(ENV_AXIS),
-        check_vma=False,
-    )
-
-    jitted = jax.jit(sharded, compiler_options=compiler_options)
-    split = NamedSharding(mesh, PartitionSpec(ENV_AXIS))
-
-    def run(*args: Any) -> Any:
-        leaves = jax.tree_util.tree_leaves(args)
-        if leaves:
-            check_batch(int(np.shape(leaves[0])[0]), len(devs))
-        # every argument split the same way (a no-op for this function's own results): one
-        # compile, whether the arguments come from NumPy, one device or an earlier call
-        return jitted(*jax.device_put(args, split))
-
-    return run
+    return shard_batched(jax.vmap(fun), devices, compiler_options)
 
 
 StepOutput = tuple[Array, MorphGapState, Array, Array, Array, dict[str, Any]]
