@@ -179,6 +179,7 @@ def test_two_devices_give_the_vmapped_numbers():
     )
     assert proc.returncode == 0, proc.stderr[-3000:]
     out = json.loads(proc.stdout.strip().splitlines()[-1])
+    print(json.dumps(out))  # the measured differences, for pytest -s
     assert len(out["devices"]) == 2
     # reset: the same per-env computation on each device's block, bit for bit
     assert out["reset_exact"]
@@ -186,8 +187,10 @@ def test_two_devices_give_the_vmapped_numbers():
     # block per device) and plain vmap over the 4 envs separately (other fusions and vector
     # widths; even plain vmap over one device's half differs from the sharded block), so the
     # last bits of float64 operations differ: seen up to 1 ulp of a leaf's largest magnitude
-    # (2.3e-13 on rotor speeds of ~1e3 rad/s, 2e-16 relative) after one step; over 4 agent
-    # steps (40 control samples of a stable closed loop) they stay below 1e-9 of it. Integer
+    # (2.3e-13 on rotor speeds of ~1e3 rad/s, 2e-16 relative) after one step, 8.5e-15 of a
+    # leaf's scale after 4 agent steps (40 control samples of a stable closed loop); the
+    # bound 1e-9 leaves room for other XLA versions' code while a real error (a wrong env
+    # block, a missed reset) would be of the order of the values themselves. Integer
     # and boolean leaves (flags, step counts, statuses) are compared exactly in the script.
     assert out["worst_rel"] < 1e-9, out
     # env 0 was put into the wall: a contact at the first step; every env truncates at 4
@@ -197,6 +200,7 @@ def test_two_devices_give_the_vmapped_numbers():
         assert v["devices"] == [2, 1], mode
         assert v["flags_same"], mode
         # float32 observations of float64 values that differ in their last bits: at most a
-        # float32 rounding step of the observation's scale (entries up to a few m, rad/s)
+        # float32 rounding step of the observation's scale (entries up to a few m, rad/s);
+        # seen: identical (0.0)
         assert v["max_diff"] < 1e-5, mode
         assert sum(v["ended"]) >= 4, mode  # at least the truncation of all 4 envs
