@@ -82,9 +82,10 @@ RIM_SAMPLES = 16
 """Angles sampled on a propeller's rim."""
 RIM_REFINED = 1
 """Sampled rim minima refined."""
-RIM_ITERATIONS = 20
-"""Golden-section iterations on the rim angle: ``(4 pi / 16) 0.618^20 = 5.2e-5`` rad, 3 um on a
-0.0635 m propeller."""
+RIM_ITERATIONS = 21
+"""Golden-section iterations on the rim (on the tangent of the angle from the sample,
+:func:`morphquad.world.disc_box_distance`): ``2 tan(2 pi / 16) 0.618^21 = 3.4e-5`` rad, 2.2 um
+on a 0.0635 m propeller (within the 3 um that 20 steps on the angle itself gave)."""
 
 _sg = jax.lax.stop_gradient
 

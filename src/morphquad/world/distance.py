@@ -18,7 +18,8 @@ Definitions (docs/decisions.md, "World and collisions"):
 Numerics: sdf_B is convex, so the minimum along a segment is found by golden-section search
 (exact to ``2e-13`` of the segment's length after :data:`SEGMENT_ITERATIONS`); on a disc the rim is
 sampled at :data:`RIM_SAMPLES` angles and the best :data:`RIM_REFINED` sampled local minima are
-refined by golden section on the angle, and the interior minimiser over the disc's plane (the
+refined by golden section on the tangent of the angle from the sample (no sine or cosine per
+step; the reparametrisation is monotone, so unimodality is kept), and the interior minimiser over the disc's plane (the
 projection of the box's support point, exact in closed form) is a candidate too. Every
 candidate is a point of the part, so a value is never below the true one. Search locations are
 computed on stopped gradients and the distance is evaluated at them with live inputs: by the
@@ -62,8 +63,9 @@ RIM_SAMPLES = 48
 RIM_REFINED = 2
 """Sampled local minima on the rim refined by golden section."""
 RIM_ITERATIONS = 40
-"""Golden-section iterations on the angle, bracket 2 x 2 pi / RIM_SAMPLES: 0.26 rad x 0.618^40 =
-1.1e-9 rad, i.e. 1e-10 m of rim on a 0.1 m propeller."""
+"""Golden-section iterations on ``t``, the tangent of the angle from the sampled minimum, over
+``|t| <= tan(2 pi / RIM_SAMPLES)``: the bracket 0.263 x 0.618^40 = 1.2e-9 bounds the angle's
+error (``|d atan(t) / dt| <= 1``), i.e. 1e-10 m of rim on a 0.1 m propeller."""
 
 _INVPHI = (math.sqrt(5.0) - 1.0) / 2.0
 _sg = jax.lax.stop_gradient
@@ -213,6 +215,20 @@ def _basis(n: Array) -> tuple[Array, Array]:
     return u, v
 
 
+def _rim_ab(ab0: Array, t: Array) -> Array:
+    """Disc coordinates (..., 2) of the rim point at angle ``atan(t)`` past unit ``ab0``."""
+    inv = 1.0 / jnp.sqrt(1.0 + t * t)
+    return jnp.stack(
+        [(ab0[..., 0] - t * ab0[..., 1]) * inv, (ab0[..., 1] + t * ab0[..., 0]) * inv], -1
+    )
+
+
+def _rim_dir(ab0: Array, t: Array, u: Array, v: Array) -> Array:
+    """Unit direction (..., 3) from a disc's centre to the rim point of :func:`_rim_ab`."""
+    ab = _rim_ab(ab0, t)
+    return ab[..., :1] * u + ab[..., 1:] * v
+
+
 def _disc_candidates(
     c: Array,
     n: Array,
@@ -246,9 +262,19 @@ def _disc_candidates(
     step = 2 * math.pi / samples
     out = [cs[jnp.argmin(f, -1)]]
     for k in range(refined):
-        phi0 = idx[..., k] * step
-        phi = _golden(rim, phi0 - step, phi0 + step, iterations)
-        out.append(jnp.stack([jnp.cos(phi), jnp.sin(phi)], -1))
+        if samples > 4:
+            # on t = tan(angle from the sample), |t| <= tan(step): no sine or cosine per step
+            ab0 = cs[idx[..., k]]
+            reach = jnp.full(f.shape[:-1], math.tan(step), f.dtype)
+
+            def rim_t(t: Array, ab0: Array = ab0) -> Array:
+                return _sdf_local(c + r[..., None] * _rim_dir(ab0, t, u, v), half)
+
+            out.append(_rim_ab(ab0, _golden(rim_t, -reach, reach, iterations)))
+        else:
+            phi0 = idx[..., k] * step
+            phi = _golden(rim, phi0 - step, phi0 + step, iterations)
+            out.append(jnp.stack([jnp.cos(phi), jnp.sin(phi)], -1))
     out.append(jnp.zeros_like(out[0]))
     # the box point nearest the disc's plane (or a point of their intersection), projected
     nc = jnp.sum(n * c, -1)
@@ -290,8 +316,10 @@ def disc_box_distance(
         rim_samples: angles sampled on the rim (static, default :data:`RIM_SAMPLES`).
         rim_refined: sampled local minima refined (static, default :data:`RIM_REFINED`).
         rim_iterations: golden-section iterations of each refinement (static, default
-            :data:`RIM_ITERATIONS`): the angle is found to ``(4 pi / rim_samples)
-            0.618^rim_iterations`` rad, i.e. ``r`` times that on the rim.
+            :data:`RIM_ITERATIONS`): the angle is found to ``2 tan(2 pi / rim_samples)
+            0.618^rim_iterations`` rad (``(4 pi / rim_samples) 0.618^rim_iterations`` for
+            ``rim_samples <= 4``, searched on the angle itself), i.e. ``r`` times that on the
+            rim.
 
     Returns:
         Signed distance (m), shape (...): exact when apart (the minimum on the rim is found by
