@@ -22,6 +22,11 @@ layer's bias; the other outputs start at 0). ``F = 1`` is a stated prior of the 
 learned result: every opening of the default task (0.30-0.37 m wide) is narrower than the
 reference vehicle's X span (381 mm), so a policy that passes must fold, and PPO then starts
 from the passage shape and learns when and where to fly (it can still unfold).
+``--forward-init A`` (default 0: hold position) likewise starts the north set-point offset's
+mean at ``A`` (``A position_scale`` m ahead, a cruise of about ``A`` m/s with the PD position
+loop, as the scripted baseline's ``ahead``): the prior that the goal lies north of the start.
+With both, the initial policy flies straight north folded; PPO learns the steering onto the
+opening's axis, the speed and the fold's timing.
 
 Both cores (``--devices``, default 2): ``jax_num_cpu_devices`` makes one JAX CPU device per
 core and the update is ``jax.shard_map``-ped over a mesh of them (axis ``"env"``): each device
@@ -54,20 +59,44 @@ import warnings
 from pathlib import Path
 from typing import Any, NamedTuple
 
-import equinox as eqx
 import jax
-import jax.numpy as jnp
-import optax
-from jax.sharding import NamedSharding
-from jax.sharding import PartitionSpec as P
 
-from morphquad.envs import MorphGapParams, RewardWeights, reset, step
-from morphquad.envs.baseline import ScriptedPolicy, scripted_policy, scripted_shape
-from morphquad.envs.core import observation, true_observation
-from morphquad.envs.evaluate import episode_outcomes, wilson_interval
-from morphquad.envs.params import X_SHAPE
-from morphquad.errors import ConfigError
-from morphquad.scalarize import FAST_COMPILE_OPTIONS
+
+def use_cpu_devices(argv: list[str]) -> None:
+    """Ask JAX for ``--devices`` CPU devices (default 2, one per core); a no-op once JAX runs.
+
+    ``jax_num_cpu_devices`` only takes effect before JAX's first computation, and importing
+    morphquad already computes (a module-level array), so a script run sets it here, between
+    ``import jax`` and the other imports. A process that already ran JAX (a test importing
+    this file) keeps the devices it has; :func:`make_mesh` uses as many of them as it can.
+    """
+    pre = argparse.ArgumentParser(add_help=False)
+    pre.add_argument("--devices", type=int, default=2)
+    n = pre.parse_known_args(argv)[0].devices
+    with contextlib.suppress(RuntimeError):  # the backend is up already: keep its devices
+        jax.config.update("jax_num_cpu_devices", max(n, 1))
+
+
+if __name__ == "__main__":
+    use_cpu_devices(sys.argv[1:])
+
+import equinox as eqx  # noqa: E402
+import jax.numpy as jnp  # noqa: E402
+import optax  # noqa: E402
+from jax.sharding import NamedSharding  # noqa: E402
+from jax.sharding import PartitionSpec as P  # noqa: E402
+
+from morphquad.envs import MorphGapParams, RewardWeights, reset, step  # noqa: E402
+from morphquad.envs.baseline import (  # noqa: E402
+    ScriptedPolicy,
+    scripted_policy,
+    scripted_shape,
+)
+from morphquad.envs.core import observation, true_observation  # noqa: E402
+from morphquad.envs.evaluate import episode_outcomes, wilson_interval  # noqa: E402
+from morphquad.envs.params import X_SHAPE  # noqa: E402
+from morphquad.errors import ConfigError  # noqa: E402
+from morphquad.scalarize import FAST_COMPILE_OPTIONS  # noqa: E402
 
 warnings.filterwarnings("ignore", message=".*propellers overlap.*")  # the reference vehicle
 
@@ -101,6 +130,7 @@ class Config(NamedTuple):
     shaping: float = 0.0  # weight of the potential-based off-axis shaping (1/m)
     bc_updates: int = 0  # behaviour cloning of the scripted baseline first (0: pure PPO)
     fold_init: float = 0.0  # initial mean of the fold head's f (-1: X, 0: half, +1: passage)
+    forward_init: float = 0.0  # initial mean of the north set-point offset (action units)
 
 
 class Agent(eqx.Module):
@@ -129,10 +159,11 @@ class Agent(eqx.Module):
         # a small last layer and no bias: the initial mean action is about 0 (hold position,
         # half folded) and the exploration comes from the std (Andrychowicz et al., ICLR 2021);
         # a random bias would be a constant set-point offset, a drift of up to 0.1 m/s
-        # (--fold-init: the fold output's bias alone, a stated prior of the task: every
-        # opening is narrower than the X shape's span, so a policy that passes must fold)
+        # (--fold-init, --forward-init: the fold and north outputs' biases alone, stated
+        # priors of the task: every opening is narrower than the X span, so a policy that
+        # passes must fold; the goal lies north of the start)
         last = pi.layers[-1]
-        bias = jnp.zeros_like(last.bias)
+        bias = jnp.zeros_like(last.bias).at[0].set(cfg.forward_init)
         if cfg.head == "fold":
             bias = bias.at[3].set(cfg.fold_init)
         pi = eqx.tree_at(
@@ -414,9 +445,28 @@ def make_update(params: MorphGapParams, cfg: Config, opt, mesh, static):
     return eqx.filter_jit(update, compiler_options=FAST_COMPILE_OPTIONS)
 
 
-def make_eval(params: MorphGapParams):
+def make_eval(params: MorphGapParams, mesh):
+    """Held-out episodes (:func:`episode_outcomes`), their keys split over the mesh's devices.
+
+    Each episode is computed as it would be alone (the envs never interact); a number of
+    episodes that the devices do not divide runs on one device.
+    """
+
     def run(policy, keys, delay):
-        return episode_outcomes(params, policy, keys, delay)
+        if keys.shape[0] % mesh.devices.size != 0:
+            return episode_outcomes(params, policy, keys, delay)
+        arrays, static = eqx.partition(policy, eqx.is_array)
+
+        def local(arrays, keys, delay):
+            return episode_outcomes(params, eqx.combine(arrays, static), keys, delay)
+
+        return jax.shard_map(
+            local,
+            mesh=mesh,
+            in_specs=(P(), P("env"), P()),
+            out_specs=P("env"),
+            check_vma=False,
+        )(arrays, keys, delay)
 
     return eqx.filter_jit(run, compiler_options=FAST_COMPILE_OPTIONS)
 
@@ -509,12 +559,20 @@ def train(
     agent = Agent(params, cfg, k_agent)
     if cfg.bc_updates > 0:
         agent = behaviour_clone(agent, params, cfg, jax.random.fold_in(k_agent, 1))
-    arrays, static = eqx.partition(agent, eqx.is_array)
-    opt = make_optimizer(cfg)
-    opt_state = opt.init(arrays)
     mesh = make_mesh(cfg, devices)
+    # strong dtypes, replicated on the mesh: the types and shardings that the update returns,
+    # so its second call does not compile again
+    rep = NamedSharding(mesh, P())
+    arrays, static = eqx.partition(agent, eqx.is_array)
+    arrays = jax.device_put(jax.tree_util.tree_map(lambda x: jnp.asarray(x, x.dtype), arrays), rep)
+    opt = make_optimizer(cfg)
+    opt_state = jax.device_put(
+        jax.tree_util.tree_map(lambda x: jnp.asarray(x, x.dtype), opt.init(arrays)), rep
+    )
+    n_dev = mesh.devices.size
+    print(f"{n_dev} device(s) of {len(jax.devices())}, {cfg.n_envs // n_dev} envs each", flush=True)
     update = make_update(params, cfg, opt, mesh, static)
-    evaluate = make_eval(eval_params)
+    evaluate = make_eval(eval_params, mesh)
     d = 0.0 if cfg.curriculum else 1.0
     obs, state = jax.jit(
         lambda k, d: jax.vmap(curriculum_reset, in_axes=(0, None, None, None))(k, params, cfg, d),
@@ -635,7 +693,7 @@ def main(argv: list[str] | None = None) -> dict:
     args = parse(argv)
     if args.x64:
         jax.config.update("jax_enable_x64", True)
-    use_cpu_devices(args.devices)
+    use_cpu_devices(argv if argv is not None else sys.argv[1:])  # no-op if JAX runs already
     cfg = Config(**{f: getattr(args, f) for f in Config._fields})
     eval_params = MorphGapParams()
     train_kw: dict[str, Any] = {}
@@ -675,17 +733,6 @@ def main(argv: list[str] | None = None) -> dict:
     write(args.out, res["curve"], stress, meta)
     eqx.tree_serialise_leaves(args.out / "agent.eqx", res["agent"])
     return {"curve": res["curve"], "stress": stress, "meta": meta, "final": final}
-
-
-def use_cpu_devices(n: int) -> None:
-    """Ask JAX for ``n`` CPU devices (one per core to use); a no-op once JAX has started.
-
-    ``jax_num_cpu_devices`` only takes effect before JAX's first computation; a process that
-    already ran JAX (a test session) keeps the devices it has, and :func:`make_mesh` uses as
-    many of them as it can.
-    """
-    with contextlib.suppress(RuntimeError):  # the backend is up already: keep its devices
-        jax.config.update("jax_num_cpu_devices", n)
 
 
 def _kwargs_of(p: MorphGapParams) -> dict[str, Any]:
