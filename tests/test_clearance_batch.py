@@ -1,7 +1,7 @@
 """The per-sample clearance under ``vmap``: the compacted exact step (morphquad.sim.collision).
 
-A batch refines only its near envs (gathered in chunks of ``ceil(B / COMPACT_DIVISOR)``) or,
-when more than ``WHOLE_BATCH_ABOVE`` of the batch are near, the whole batch. The reference of every value is the same function without
+A batch refines only its near envs, gathered in one pass of ``ceil(B / COMPACT_DIVISOR)`` slots
+or, when more are near, in passes of ``ceil(B / CHUNK_DIVISOR)``. The reference of every value is the same function without
 ``vmap``: a Python loop over the envs calling the jitted single-env clearance, whose
 ``lax.cond`` runs the exact step exactly for the envs with a bound under ``EXACT_WITHIN``. The
 same inputs through the same function must give the same float64 bits, so the comparisons are
@@ -21,9 +21,9 @@ import pytest
 import morphquad as mq
 from morphquad.airframe import footprint, load_airframe
 from morphquad.sim.collision import (
+    CHUNK_DIVISOR,
     COMPACT_DIVISOR,
     EXACT_WITHIN,
-    WHOLE_BATCH_ABOVE,
     clearance_bounds,
     sample_clearance,
 )
@@ -32,9 +32,9 @@ from morphquad.world import Wall, World, pieces, vehicle_parts
 # every test compiles the clearance's exact step, some under vmap and grad (10-30 s each)
 pytestmark = pytest.mark.slow
 
-B = 16  # envs in the batch: 2 compaction slots
-SLOTS = math.ceil(B / COMPACT_DIVISOR)
-MOST = int(WHOLE_BATCH_ABOVE * B)  # up to this many near envs: chunks of SLOTS
+B = 16  # envs in the batch: passes of 2 slots (few near) or 4
+SLOTS = math.ceil(B / COMPACT_DIVISOR)  # up to this many near envs: one pass of SLOTS
+CHUNK = math.ceil(B / CHUNK_DIVISOR)  # more: passes of CHUNK
 THETA_X = jnp.deg2rad(jnp.full(4, 45.0))
 
 
@@ -85,13 +85,13 @@ def fns(fp):
     return jax.jit(one), jax.jit(jax.vmap(one)), jax.jit(jax.vmap(one, in_axes=(None, 0, 0)))
 
 
-@pytest.mark.parametrize("n_near", [0, 1, SLOTS, SLOTS + 1, MOST, MOST + 1, B])
+@pytest.mark.parametrize("n_near", [0, 1, SLOTS, SLOTS + 1, CHUNK + 1, B - 1, B])
 def test_vmapped_clearance_equals_the_per_env_loop_bit_for_bit(fp, fns, n_near):
     single, batched, _ = fns
     wall, pos, q = _poses(n_near)
     # the poses put exactly n_near envs within EXACT_WITHIN: 0 skips the exact step, 1 and
-    # SLOTS fill one chunk, SLOTS + 1 two, MOST the last count refined in chunks, MOST + 1 and
-    # B the whole batch
+    # SLOTS take one pass of SLOTS, SLOTS + 1 one pass of CHUNK, CHUNK + 1 two, B - 1 and B
+    # four (the last one part-filled, then full)
     assert _count_near(fp, wall, pos, q) == n_near
     got = batched(wall, pos, q)
     for j in range(B):

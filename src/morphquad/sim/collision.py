@@ -22,16 +22,17 @@ of an obstacle and the closest pair is among the refined ones, and a lower bound
 (never above the exact value of :func:`morphquad.world.vehicle_clearance`). In a single run the
 exact step is skipped (``lax.cond``) on the samples where every bound exceeds
 :data:`EXACT_WITHIN`. Under ``vmap`` (a batch of ``B``) it runs on the near envs only: none
-near, skipped; up to :data:`WHOLE_BATCH_ABOVE` of the batch, those envs are gathered in chunks
-of ``ceil(B /`` :data:`COMPACT_DIVISOR` ``)`` and only they are refined; more, the whole batch
-is refined. Each env gets the very value a single run would (the same function on the same
-inputs).
+near, skipped; otherwise those envs are gathered in passes of ``ceil(B /``
+:data:`COMPACT_DIVISOR` ``)`` slots (when one pass suffices) or of ``ceil(B /``
+:data:`CHUNK_DIVISOR` ``)`` and only they are refined. Each env gets the very value a single
+run would (the same function on the same inputs).
 
 Everything is jit-, vmap- and grad-able with respect to the vehicle's and the walls' parameters.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 import equinox as eqx
@@ -55,10 +56,10 @@ from ..world import (
 )
 
 __all__ = [
+    "CHUNK_DIVISOR",
     "COMPACT_DIVISOR",
     "EXACT_WITHIN",
     "REFINED_PIECES",
-    "WHOLE_BATCH_ABOVE",
     "SampleClearance",
     "clearance_bounds",
     "sample_clearance",
@@ -70,11 +71,11 @@ EXACT_WITHIN = 0.5
 REFINED_PIECES = 2
 """Nearest pieces (by bound) of each part whose exact distance is computed."""
 COMPACT_DIVISOR = 8
-"""Under ``vmap`` over ``B`` envs, the exact step runs on the near envs gathered in chunks of
-``ceil(B / COMPACT_DIVISOR)`` (at least one)."""
-WHOLE_BATCH_ABOVE = 0.5
-"""Fraction of a vmapped batch near an obstacle above which the exact step runs on the whole
-batch (one pass) instead of in chunks of the near envs."""
+"""Under ``vmap`` over ``B`` envs, up to ``ceil(B / COMPACT_DIVISOR)`` near envs are refined in
+one pass of that many gathered slots."""
+CHUNK_DIVISOR = 4
+"""More near envs are refined in passes of ``ceil(B / CHUNK_DIVISOR)`` gathered slots (measured:
+passes of B / 4 cost less than one pass over the whole batch, even with every env near)."""
 SEGMENT_ITERATIONS = 24
 """Golden-section iterations along an arm: within ``L 0.618^24 = 9.6e-6 L`` of the minimum
 (2 um on a 0.2 m arm)."""
@@ -214,9 +215,9 @@ def _batched_gate(args: _Args) -> Array:
     return _cond_refine(args)
 
 
-def _compact_slots(batch: int) -> int:
-    """Slots of the compacted exact step for a batch of ``batch`` (:data:`COMPACT_DIVISOR`)."""
-    return max(1, -(-batch // COMPACT_DIVISOR))
+def _slots(batch: int, divisor: int) -> int:
+    """Slots of one pass of the compacted exact step: ``ceil(batch / divisor)``, at least 1."""
+    return max(1, -(-batch // divisor))
 
 
 def _take(args: _Args, batched: list[bool], idx: Array) -> _Args:
@@ -233,11 +234,12 @@ def _batched_gate_rule(axis_size: int, in_batched: Any, args: _Args) -> tuple[Ar
 
     A plain ``lax.cond`` would become a select running the exact step for every env. Here
     the envs with a bound under :data:`EXACT_WITHIN` are counted: none, the bounds are
-    returned; up to :data:`WHOLE_BATCH_ABOVE` of the batch, their inputs are gathered, in
-    chunks of :func:`_compact_slots` envs (a loop of ``ceil(count / slots)`` trips), the exact
-    step runs on each chunk and the results are scattered back; more, the exact step runs on
-    the whole batch. Every row is :func:`_refine`'s value on that env's inputs if it is near
-    and its bounds otherwise, as :func:`_cond_refine` gives it.
+    returned; otherwise their inputs are gathered, in passes of ``ceil(B /``
+    :data:`COMPACT_DIVISOR` ``)`` slots when that many suffice and of ``ceil(B /``
+    :data:`CHUNK_DIVISOR` ``)`` otherwise (a loop of ``ceil(count / slots)`` trips), the exact
+    step runs on each pass and the results are scattered back. Every row is :func:`_refine`'s
+    value on that env's inputs if it is near and its bounds otherwise, as
+    :func:`_cond_refine` gives it.
     """
     batched = [bool(b) for b in jax.tree_util.tree_leaves(in_batched)]
     axes = jax.tree_util.tree_unflatten(
@@ -247,32 +249,27 @@ def _batched_gate_rule(axis_size: int, in_batched: Any, args: _Args) -> tuple[Ar
     bound = args[-1]
     if not batched[-1]:
         bound = jnp.broadcast_to(bound, (axis_size, *bound.shape))
-    slots = _compact_slots(axis_size)
     exact = jax.vmap(lambda x: _refine(*x), in_axes=(axes,))
     count = jnp.sum(near.astype(jnp.int32))
+    few, chunk = _slots(axis_size, COMPACT_DIVISOR), _slots(axis_size, CHUNK_DIVISOR)
 
-    def skip(a: _Args) -> Array:
-        return bound
+    def passes(slots: int) -> Callable[[_Args], Array]:
+        def run(a: _Args) -> Array:
+            # near rows first, in order, then row axis_size (out of range: dropped on scatter)
+            (order,) = jnp.nonzero(near, size=axis_size + slots, fill_value=axis_size)
 
-    def chunks(a: _Args) -> Array:
-        # near rows first, in order, then row axis_size (out of range: dropped on scatter)
-        (order,) = jnp.nonzero(near, size=axis_size + slots, fill_value=axis_size)
+            def one(i: Array, out: Array) -> Array:
+                idx = jax.lax.dynamic_slice_in_dim(order, i * slots, slots)
+                sub = exact(_take(a, batched, jnp.minimum(idx, axis_size - 1)))
+                return out.at[idx].set(sub, mode="drop")
 
-        def chunk(i: Array, out: Array) -> Array:
-            idx = jax.lax.dynamic_slice_in_dim(order, i * slots, slots)
-            sub = exact(_take(a, batched, jnp.minimum(idx, axis_size - 1)))
-            return out.at[idx].set(sub, mode="drop")
+            out: Array = jax.lax.fori_loop(0, (count + slots - 1) // slots, one, bound)
+            return out
 
-        n_chunks = (count + slots - 1) // slots
-        out: Array = jax.lax.fori_loop(0, n_chunks, chunk, bound)
-        return out
+        return run
 
-    def whole(a: _Args) -> Array:
-        return jnp.where(near[:, None, None], exact(a), bound)
-
-    most = int(WHOLE_BATCH_ABOVE * axis_size)
-    branch = jnp.where(count == 0, 0, jnp.where(count <= max(most, slots), 1, 2))
-    out: Array = jax.lax.switch(branch, [skip, chunks, whole], args)
+    branch = jnp.where(count == 0, 0, jnp.where(count <= few, 1, 2))
+    out: Array = jax.lax.switch(branch, [lambda a: bound, passes(few), passes(chunk)], args)
     return out, True
 
 
