@@ -268,8 +268,11 @@ def _batched_gate_rule(axis_size: int, in_batched: Any, args: _Args) -> tuple[Ar
 
         return run
 
-    branch = jnp.where(count == 0, 0, jnp.where(count <= few, 1, 2))
-    out: Array = jax.lax.switch(branch, [lambda a: bound, passes(few), passes(chunk)], args)
+    def refine(a: _Args) -> Array:
+        out: Array = jax.lax.cond(count <= few, passes(few), passes(chunk), a)
+        return out
+
+    out: Array = jax.lax.cond(jnp.any(near), refine, lambda a: bound, args)
     return out, True
 
 
