@@ -371,6 +371,31 @@ def test_ppo_example_smoke(tmp_path):
     assert out["curve"][0]["env_steps"] == 16  # 4 envs x 4 steps per update
 
 
+@pytest.mark.slow  # compile-heavy, in a fresh process (the device count is fixed at JAX's start)
+def test_ppo_example_smoke_two_devices(tmp_path):
+    import json
+    from pathlib import Path
+
+    pytest.importorskip("optax")
+    script = Path(__file__).resolve().parent.parent / "examples" / "train_morphgap_ppo.py"
+    subprocess.run(
+        [sys.executable, str(script), "--smoke", "--devices", "2", "--out", str(tmp_path)],
+        capture_output=True,
+        text=True,
+        check=True,
+        timeout=900,
+    )
+    meta = json.loads((tmp_path / "curve.json").read_text())["meta"]
+    curve = json.loads((tmp_path / "curve.json").read_text())["curve"]
+    # the update ran shard_mapped over 2 CPU devices, 2 envs each
+    assert meta["devices"] == 2
+    assert curve[0]["env_steps"] == 16  # 4 envs x 4 steps per update, over both devices
+    # the replicated agent stayed finite through the pmean-ed Adam step
+    assert np.isfinite(curve[0]["loss"]) and np.isfinite(curve[0]["mean_std"])
+    rows = json.loads((tmp_path / "delay_stress.json").read_text())["rows"]
+    assert [r["delay_ms"] for r in rows] == [0, 20, 40, 80]
+
+
 @pytest.mark.slow  # compile-heavy (the README's test command stays under 5 min)
 def test_rates_mode_hovers_and_follows_a_roll_rate():
     p = MorphGapParams(
