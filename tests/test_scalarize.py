@@ -408,3 +408,25 @@ def test_monte_carlo_gradient_scalarised_equals_array_and_finite_differences():
     h = 1e-5
     fd = [(f(x0.at[i].add(h)) - f(x0.at[i].add(-h))) / (2 * h) for i in range(2)]
     np.testing.assert_allclose(g_sc, fd, rtol=1e-6)
+
+
+@pytest.mark.parametrize(
+    "x",
+    [
+        [3.0, 1.0, 1.0, 5.0, 0.0, 0.0, 7.0, 2.0, 9.0, 9.0, -1.0, -1.0],  # ties: the first wins
+        [3.0, np.nan, 1.0, 5.0, 0.0, np.nan, 7.0, 2.0, 9.0, 9.0, -1.0, -1.0],  # the first NaN
+        [0.0] * 12,
+    ],
+)
+def test_argmin_argmax_rule_matches_jax(x: list[float]) -> None:
+    # expected: jax.numpy's own argmin/argmax on the same array (first index on ties, NaN first)
+    def f(v: jax.Array) -> tuple[jax.Array, ...]:
+        m = v.reshape(3, 4)
+        return jnp.argmin(v), jnp.argmax(v), jnp.argmin(m, axis=1), jnp.argmax(m, axis=0)
+
+    v = jnp.asarray(x)
+    batch = jnp.stack([v, v[::-1]])
+    for want, got in zip(
+        jax.vmap(f)(batch), jax.jit(jax.vmap(scalarize(f, strict=True)))(batch), strict=True
+    ):
+        np.testing.assert_array_equal(got, want)

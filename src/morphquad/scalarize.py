@@ -147,9 +147,15 @@ _UNROLL_MAX = 8
 """Scans on small arrays of at most this many steps are unrolled (``jnp.searchsorted`` over
 waypoint times runs ``ceil(log2(n + 1))`` steps); longer ones fall back."""
 
-_FALLBACK_OK: dict[str, str] = {}
+_FALLBACK_OK: dict[str, str] = {
+    "custom_vmap_call": (
+        "the wall clearance's gate (morphquad.sim.collision): under vmap it decides for the "
+        "batch which runs take the exact step, which needs its operands as whole arrays; the "
+        "bounds before it are scalarised"
+    ),
+}
 """Primitives that strict mode (:func:`strict`) lets fall back to whole-array evaluation on
-small operands (name -> why that is acceptable). Empty: every primitive the shipped models use
+small operands (name -> why that is acceptable). Every other primitive the shipped models use
 on small arrays has a rule (checked by tests/test_scalarize.py in strict mode). Operations on
 large arrays (over ``max_size``) or on extended dtypes (PRNG keys) run whole by design and are
 never reported. Any other primitive on small operands without a rule, or whose rule declines
@@ -585,6 +591,30 @@ def _reduce(prim: Any, xs: list[np.ndarray], params: dict[str, Any], avals: list
     return out
 
 
+def _argminmax(prim: Any, xs: list[np.ndarray], params: dict[str, Any], avals: list[Any]) -> Any:
+    """``argmin``/``argmax`` as a pairwise tree of compare-and-select on (value, index) pairs.
+
+    The lower index wins ties and the first NaN wins over numbers, as in :func:`jax.numpy.argmin`.
+    """
+    (x,) = xs
+    (axis,) = params["axes"]
+    dtype = params["index_dtype"]
+    better = lax.lt if prim.name == "argmin" else lax.gt
+    moved = np.moveaxis(x, axis, -1)
+    out = np.empty(moved.shape[:-1], dtype=object)
+
+    def pick(a: tuple[Any, Any], b: tuple[Any, Any]) -> tuple[Any, Any]:
+        # a holds the lower indices: b wins if strictly better, or NaN where a is not
+        va, vb = jnp.asarray(a[0]), jnp.asarray(b[0])
+        take_b = better(vb, va) | ((vb != vb) & (va == va))
+        return lax.select(take_b, vb, va), lax.select(take_b, b[1], a[1])
+
+    for idx in np.ndindex(out.shape):
+        items = [(v, jnp.asarray(i, dtype)) for i, v in enumerate(moved[idx])]
+        out[idx] = _pairwise(pick, items)[1]
+    return out
+
+
 def _dot_general(prim: Any, xs: list[np.ndarray], params: dict[str, Any], avals: list[Any]) -> Any:
     lhs, rhs = xs
     (lc, rc), (lb, rb) = params["dimension_numbers"]
@@ -730,6 +760,8 @@ _RULES: dict[str, Callable[..., Any]] = {
     "rev": _rev,
     "split": _split,
     "iota": _iota,
+    "argmin": _argminmax,
+    "argmax": _argminmax,
     **{k: _reduce for k in _REDUCERS},
 }
 

@@ -34,6 +34,7 @@ from ..disturbances import Gust
 from ..errors import ExitStatus
 from ..frames import euler_from_quat, euler_rate_matrix, quat_to_rotmat
 from ..morphing import Hold
+from ..scalarize import scan_scalarized
 from ..sim.model import SimModel
 from ..sim.run import SampleCarry, initial_carry, sample_step
 from ..sim.stages import DEFAULT_STAGES, Command, ControlState, Stages
@@ -351,7 +352,8 @@ def _physics(
 
     # as batched as the state under vmap: the scan's batching rule then batches the body once
     inf = jnp.full_like(state.goal_distance, jnp.inf)
-    (sim, least), _ = jax.lax.scan(body, (state.sim, inf), jnp.arange(n))
+    scan = scan_scalarized if params.layout == "scalar" else jax.lax.scan
+    (sim, least), _ = scan(body, (state.sim, inf), jnp.arange(n))
     return sim, least
 
 

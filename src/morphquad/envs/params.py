@@ -41,11 +41,18 @@ from ..references import Setpoints
 from ..sim.model import SimModel, build_model
 from ..world import Wall, World
 
-__all__ = ["ActionMode", "MorphGapParams", "RewardWeights", "task_scenario"]
+__all__ = ["ActionMode", "Layout", "MorphGapParams", "RewardWeights", "task_scenario"]
 
 ActionMode = Literal["position", "rates"]
 """``"position"``: set points through the full cascade; ``"rates"``: body rates and collective
 thrust through the inner attitude loop (docs/morphgap.md, "Actions")."""
+
+Layout = Literal["array", "scalar"]
+"""How a step's control samples are laid out for XLA: ``"array"``, the model's small arrays as
+they are; ``"scalar"``, the loop of control samples through
+:func:`morphquad.scalarize.scan_scalarized` (every 3-vector and matrix split into scalars, so a
+``vmap``-ed batch runs as contiguous per-component arrays: faster batches, longer compilation;
+the same values to rounding and the same ``jax.grad``: docs/morphgap.md, "Throughput")."""
 
 POSITION_ESO_BANDWIDTH = 5.0
 """Bandwidth of the position loop's ESO (rad/s)."""
@@ -118,6 +125,8 @@ class MorphGapParams(eqx.Module):
             through the linear rotor drag ``drag_coeffs`` (N s/m, body axes).
         gust_duration_range: s; the gust starts uniformly within the episode's first 4 s.
         action_mode: :data:`ActionMode`.
+        layout: :data:`Layout` (static): ``"scalar"`` for batches (vector envs, training),
+            ``"array"`` (the default) compiles in about half the time.
         rigid: freeze the arms at the X shape (no arm actions).
         agent_dt: agent step (s). control_dt: inner-loop sample (s). physics_substeps: RK4
             steps per control sample (physics at ``physics_substeps / control_dt`` Hz).
@@ -154,6 +163,7 @@ class MorphGapParams(eqx.Module):
     gust_duration_range: tuple[float, float] = eqx.field(static=True, default=(0.5, 2.0))
     drag_coeffs: tuple[float, float, float] = eqx.field(static=True, default=(0.2, 0.2, 0.05))
     action_mode: ActionMode = eqx.field(static=True, default="position")
+    layout: Layout = eqx.field(static=True, default="array")
     rigid: bool = eqx.field(static=True, default=False)
     agent_dt: float = eqx.field(static=True, default=0.02)
     control_dt: float = eqx.field(static=True, default=0.002)
@@ -207,6 +217,7 @@ class MorphGapParams(eqx.Module):
         ):
             check_number(getattr(self, name), f"{p}.{name}", NONNEG, unit=unit)
         check_choice(self.action_mode, f"{p}.action_mode", ActionMode)
+        check_choice(self.layout, f"{p}.layout", Layout)
         check_bool(self.rigid, f"{p}.rigid")
         check_int(self.physics_substeps, f"{p}.physics_substeps", 1)
         check_int(self.max_episode_steps, f"{p}.max_episode_steps", 1)
