@@ -467,11 +467,14 @@ def _sat_local(c: Array, r: Array, ha: Array, hb: Array) -> Array:
 def _edge_params(p0: Array, da: Array, hb: Array) -> tuple[Array, Array]:
     """Closest-point parameters of ``a``'s 12 edges and ``b``'s 12 in ``b``'s frame.
 
-    Ericson 2005, 5.1.9 (:func:`_segment_params`) with ``b``'s edges along the coordinate
-    axes: ``a``'s edge ``(i, m)`` starts at ``p0[..., i, m, :]`` with direction ``da[..., i, :]``,
+    ``a``'s edge ``(i, m)`` starts at ``p0[..., i, m, :]`` with direction ``da[..., i, :]``,
     ``b``'s edge ``(j, n)`` at its corner ``_EDGE_STARTS[j, n]`` times ``hb`` with direction
-    ``2 hb_j e_j``. The per-direction products (``a``, ``b``, ``e``, the denominator) are
-    formed once per axis pair instead of per edge pair. Shapes (..., 3, 4, 3, 4).
+    ``2 hb_j e_j``. The closest points of the two lines (Ericson 2005, 5.1.9), each clipped to
+    its segment: exact whenever the segments' closest pair lies inside both, and otherwise a
+    pair of points of the two edges (never below their distance) while the pair's distance
+    is that of a vertex to the other edge, which the vertex-box distances already give (and
+    parallel edges are closest at a vertex too). The per-direction products (``a``, ``b``,
+    ``e``, the denominator) are formed once per axis pair. Shapes (..., 3, 4, 3, 4).
     """
     eye = jnp.eye(3, dtype=hb.dtype)
     q0 = _CORNERS[_EDGE_STARTS] * hb[..., None, None, :]  # (..., 3, 4, 3)
@@ -487,16 +490,12 @@ def _edge_params(p0: Array, da: Array, hb: Array) -> tuple[Array, Array]:
     hb3 = hb[..., None, None, :]
     f = (2.0 * hb3 * (p0 + hb3))[..., :, :, :, None]
     tiny = 1e-30
-    a_ok, e_ok = a > tiny, e > tiny
-    inv_a, inv_e = 1.0 / jnp.where(a_ok, a, 1.0), 1.0 / jnp.where(e_ok, e, 1.0)
     denom = a * e - b * b
-    par = denom <= 1e-12 * a * e + tiny
+    par = denom <= 1e-12 * a * e + tiny  # parallel or degenerate: any pair of points
     inv_d = 1.0 / jnp.where(par, 1.0, denom)
-    s = jnp.where(par | ~a_ok, 0.0, jnp.clip((b * f - c * e) * inv_d, 0.0, 1.0))
-    t = jnp.where(e_ok, (b * s + f) * inv_e, 0.0)
-    s_low = jnp.where(a_ok, jnp.clip(-c * inv_a, 0.0, 1.0), 0.0)
-    s_high = jnp.where(a_ok, jnp.clip((b - c) * inv_a, 0.0, 1.0), 0.0)
-    s = jnp.where(t < 0, s_low, jnp.where(t > 1, s_high, s))
+    inv_e = 1.0 / jnp.where(e > tiny, e, 1.0)
+    s = jnp.where(par, 0.0, jnp.clip((b * f - c * e) * inv_d, 0.0, 1.0))
+    t = jnp.where(par, f * inv_e, (a * f - b * c) * inv_d)
     return s, jnp.clip(t, 0.0, 1.0)
 
 
