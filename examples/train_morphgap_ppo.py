@@ -18,10 +18,10 @@ The policy's action (``--head``):
 * ``free``: the env's 7 actions directly (4 independent arm commands).
 
 ``--fold-init F`` (default 0: half folded) starts the fold output's mean at ``F`` (its last
-layer's bias; the other outputs start at 0). ``F = 1`` is a stated prior of the task, not a
-learned result: every opening of the default task (0.30-0.37 m wide) is narrower than the
-reference vehicle's X span (381 mm), so a policy that passes must fold, and PPO then starts
-from the passage shape and learns when and where to fly (it can still unfold).
+layer's bias). ``F = 1`` is a stated prior of the task, not a learned result: every opening of
+the default task (0.30-0.37 m wide) is narrower than the reference vehicle's X span (381 mm),
+so a policy that passes must fold, and PPO then starts from the passage shape and learns when
+and where to fly (it can still unfold).
 ``--forward-init A`` (default 0: hold position) likewise starts the north set-point offset's
 mean at ``A`` (``A position_scale`` m ahead, a cruise of about ``A`` m/s with the PD position
 loop, as the scripted baseline's ``ahead``): the prior that the goal lies north of the start.
@@ -40,6 +40,10 @@ start shrunk by the factor ``d``; the difficulty ``d`` (traced, no recompilation
 ``--curriculum-step`` whenever the training episodes' success rate over an update reaches
 ``--curriculum-threshold``. Evaluation is always on the default task (``MorphGapParams()``: the
 issue's ranges), held-out keys (seed 2026), the deterministic mean action.
+
+``--anneal-lr`` scales the learning rate linearly from ``--lr`` to 0 over the wall-clock budget
+(the annealing of Schulman et al.'s PPO experiments), so the last updates change the policy
+little.
 
 Run: ``python examples/train_morphgap_ppo.py --minutes 15 --out runs/ppo`` (writes
 ``curve.csv``, ``curve.json`` and ``delay_stress.json``); ``--smoke`` runs a tiny
@@ -131,6 +135,7 @@ class Config(NamedTuple):
     bc_updates: int = 0  # behaviour cloning of the scripted baseline first (0: pure PPO)
     fold_init: float = 0.0  # initial mean of the fold head's f (-1: X, 0: half, +1: passage)
     forward_init: float = 0.0  # initial mean of the north set-point offset (action units)
+    anneal_lr: bool = False  # learning rate linearly to 0 over the wall-clock budget
 
 
 class Agent(eqx.Module):
@@ -386,7 +391,7 @@ def make_update(params: MorphGapParams, cfg: Config, opt, mesh, static):
     grad = eqx.filter_value_and_grad(ppo_loss)
     ax = "env"
 
-    def local(arrays, opt_state, obs, state, key, d):
+    def local(arrays, opt_state, obs, state, key, d, lr_scale):
         agent = eqx.combine(arrays, static)
         key = jax.random.fold_in(key, jax.lax.axis_index(ax))  # each shard its own draws
         k_roll, k_perm = jax.random.split(key)
@@ -407,6 +412,7 @@ def make_update(params: MorphGapParams, cfg: Config, opt, mesh, static):
                 loss, g = grad(eqx.combine(arrays, static), o, a, lp, adv, ret, cfg)
                 g = jax.lax.pmean(eqx.filter(g, eqx.is_array), ax)
                 upd, opt_state = opt.update(g, opt_state, arrays)
+                upd = jax.tree_util.tree_map(lambda u: lr_scale * u, upd)  # Adam: lr x scale
                 return (eqx.apply_updates(arrays, upd), opt_state), jax.lax.pmean(loss, ax)
 
             perm = jax.random.permutation(k, n).reshape(cfg.minibatches, -1)
@@ -438,7 +444,7 @@ def make_update(params: MorphGapParams, cfg: Config, opt, mesh, static):
     update = jax.shard_map(
         local,
         mesh=mesh,
-        in_specs=(rep, rep, env, env, rep, rep),
+        in_specs=(rep, rep, env, env, rep, rep, rep),
         out_specs=(rep, rep, env, env, rep),
         check_vma=False,
     )
@@ -579,12 +585,12 @@ def train(
         out_shardings=NamedSharding(mesh, P("env")),
     )(jax.random.split(k_env, cfg.n_envs), jnp.asarray(d))
     curve: list[dict[str, Any]] = []
-    i, last_eval = 0, -1e9
+    i, last_eval, lr_scale = 0, -1e9, 1.0
     while True:
         key, k = jax.random.split(key)
         t_up = time.perf_counter()
         arrays, opt_state, obs, state, stats = update(
-            arrays, opt_state, obs, state, k, jnp.asarray(d)
+            arrays, opt_state, obs, state, k, jnp.asarray(d), jnp.asarray(lr_scale)
         )
         stats = jax.device_get(stats)  # waits for the update
         t_up = time.perf_counter() - t_up
@@ -599,6 +605,9 @@ def train(
             d = min(1.0, d + cfg.curriculum_step)
         wall = time.perf_counter() - t0
         last = wall > 60 * minutes
+        row["lr"] = cfg.lr * lr_scale  # this update's
+        if cfg.anneal_lr:  # linear to 0 over the wall-clock budget (PPO's usual annealing)
+            lr_scale = max(0.0, 1.0 - wall / max(60.0 * minutes, 1e-9))
         if wall - last_eval >= cfg.eval_every_s or last:
             ev = success_of(evaluate, agent.act, cfg.eval_episodes)
             last_eval = time.perf_counter() - t0
