@@ -148,14 +148,19 @@ def test_the_gradient_under_vmap_is_the_per_env_gradient(fp, n_near):
             np.testing.assert_array_equal(np.asarray(g[j]), np.asarray(r))
 
 
-@pytest.mark.xfail(
-    raises=NotImplementedError,
-    strict=True,
-    reason="JAX 0.10.2: a lax.cond inside a custom_jvp rule cannot be transposed when the "
-    "custom_jvp function is vmapped inside grad ('Transpose rule for stop_gradient'); also "
-    "before the compaction (the rule's conditional is unchanged). jax.vmap(jax.grad(...)) works.",
-)
-def test_the_gradient_of_a_vmapped_loss(fp):
+@pytest.mark.parametrize("n_near", [1, B])
+def test_the_gradient_of_a_vmapped_loss(fp, n_near):
+    # the gradient of a loss summed over the batch is each env's gradient (the envs share
+    # nothing): expected values from the non-vmapped function, env by env. The custom_jvp
+    # rule's tangent is a select, not a lax.cond, which JAX 0.10.2 cannot transpose once the
+    # rule is vmapped inside grad ("Transpose rule for stop_gradient")
     loss_one, loss_batch = _losses(fp)
-    wall, pos, q = _poses(1, seed=3)
-    jax.jit(jax.grad(loss_batch, argnums=(0, 1)))(wall, pos, q)
+    wall, pos, q = _poses(n_near, seed=3)
+    got = jax.jit(jax.grad(loss_batch, argnums=(0, 1)))(wall, pos, q)
+    single = jax.jit(jax.grad(loss_one, argnums=(0, 1)))
+    for j in range(B):
+        ref = single(wall[j], pos[j], q[j])
+        for g, r in zip(got, ref, strict=True):
+            assert np.all(np.isfinite(np.asarray(r)))
+            # the same operations per env; XLA may fuse the batched reverse pass differently
+            np.testing.assert_allclose(np.asarray(g[j]), np.asarray(r), rtol=1e-12, atol=1e-14)

@@ -285,8 +285,12 @@ def _gated_refine(args: _Args) -> Array:
 
 @_gated_refine.defjvp
 def _gated_refine_jvp(primals: tuple[_Args], tangents: tuple[_Args]) -> tuple[Array, Array]:
-    # custom_vmap has no reverse-mode rule: differentiate the plain conditional instead
-    out, tan = jax.jvp(_cond_refine, primals, tangents)
+    # custom_vmap has no reverse-mode rule: differentiate the plain conditional instead. The
+    # tangent is the exact step's where the bound is near, the bound's elsewhere, as a select
+    # (a lax.cond here cannot be transposed once vmapped inside grad: JAX 0.10.2)
+    out = _gated_refine(*primals)
+    _, tan_exact = jax.jvp(lambda a: _refine(*a), primals, tangents)
+    tan = jnp.where(_near(primals[0]), tan_exact, tangents[0][-1])
     return out, tan
 
 
