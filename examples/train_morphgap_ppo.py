@@ -681,6 +681,12 @@ def parse(argv: list[str] | None) -> argparse.Namespace:
         metavar=("PROGRESS", "ALIGNMENT", "RATE", "SUCCESS", "CRASH"),
         help="training reward weights (RewardWeights); evaluation counts successes only",
     )
+    ap.add_argument(
+        "--layout",
+        choices=("array", "scalar"),
+        default="scalar",
+        help="MorphGapParams.layout of the envs (scalar: faster batches, longer compile)",
+    )
     ap.add_argument("--smoke", action="store_true", help="a tiny run end to end")
     ap.add_argument(
         "--devices",
@@ -704,7 +710,7 @@ def main(argv: list[str] | None = None) -> dict:
         jax.config.update("jax_enable_x64", True)
     use_cpu_devices(argv if argv is not None else sys.argv[1:])  # no-op if JAX runs already
     cfg = Config(**{f: getattr(args, f) for f in Config._fields})
-    eval_params = MorphGapParams()
+    eval_params = MorphGapParams(layout=args.layout)  # the layout: how, not what, it computes
     train_kw: dict[str, Any] = {}
     if args.train_substeps is not None:
         train_kw["physics_substeps"] = args.train_substeps
@@ -715,7 +721,7 @@ def main(argv: list[str] | None = None) -> dict:
         cfg = cfg._replace(
             n_envs=4, n_steps=4, epochs=1, minibatches=1, eval_episodes=2, final_episodes=2
         )
-        eval_params = MorphGapParams(max_episode_steps=8)
+        eval_params = MorphGapParams(max_episode_steps=8, layout=args.layout)
         train_kw["max_episode_steps"] = 8
         minutes, stress_n = 0.0, 2
     params = MorphGapParams(**{**_kwargs_of(eval_params), **train_kw})
