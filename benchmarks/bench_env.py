@@ -162,7 +162,7 @@ def throughput(
     """Env-steps/s at 256 envs on ``n_devices`` CPU devices (one: plain vmap)."""
     import jax
 
-    # before morphquad is imported: importing it builds arrays, which starts JAX's backend
+    # before any JAX computation (importing morphquad builds no arrays, but do it first anyway)
     jax.config.update("jax_num_cpu_devices", n_devices)
     if dtype == "float64":
         jax.config.update("jax_enable_x64", True)

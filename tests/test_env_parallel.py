@@ -204,3 +204,21 @@ def test_two_devices_give_the_vmapped_numbers():
         # seen: identical (0.0)
         assert v["max_diff"] < 1e-5, mode
         assert sum(v["ended"]) >= 4, mode  # at least the truncation of all 4 envs
+
+
+def test_importing_morphquad_leaves_the_device_count_open() -> None:
+    # expected: 2 devices, i.e. no module of morphquad starts JAX's backend when imported
+    # (a module-level JAX array would, and use_cpu_devices would then raise)
+    code = (
+        "import morphquad, morphquad.envs, morphquad.world, morphquad.sim, morphquad.cli\n"
+        "from morphquad.envs import use_cpu_devices\n"
+        "use_cpu_devices(2)\n"
+        "import jax\n"
+        "print(len(jax.devices()))\n"
+    )
+    env = {k: v for k, v in os.environ.items() if k != "XLA_FLAGS"}
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, env=env, check=False
+    )
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert out.stdout.split()[-1] == "2"

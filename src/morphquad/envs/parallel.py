@@ -54,11 +54,9 @@ def use_cpu_devices(n: int) -> None:
     its backend starts, at the first computation (building an array, a jitted call,
     ``jax.devices()``). Calling this afterwards with the count already in place does nothing.
 
-    Note: importing morphquad itself builds a module-level JAX array
-    (``morphquad.world.distance``), which starts the backend; until that constant is a NumPy
-    array, this call raises in a fresh process and the device count is to be set before
-    importing morphquad: ``jax.config.update("jax_num_cpu_devices", n)`` right after
-    ``import jax``, or ``XLA_FLAGS=--xla_force_host_platform_device_count=n``.
+    Importing morphquad does not start the backend (no module-level JAX arrays; a test says
+    so), so ``from morphquad.envs import use_cpu_devices; use_cpu_devices(2)`` works at the top
+    of a script.
 
     Args:
         n: the number of CPU devices, >= 1 (the number of cores to spread a batch over).
@@ -80,9 +78,9 @@ def use_cpu_devices(n: int) -> None:
             n,
             f"a call before JAX's first computation (its CPU backend already runs {have} "
             "device(s))",
-            f'call jax.config.update("jax_num_cpu_devices", {n}) right after `import jax`, '
-            "before importing morphquad (which builds arrays when imported), or start "
-            f"Python with XLA_FLAGS=--xla_force_host_platform_device_count={n}",
+            f'call use_cpu_devices({n}) (or jax.config.update("jax_num_cpu_devices", {n})) '
+            "at the top of the script, before any array is built or jitted function called, "
+            f"or start Python with XLA_FLAGS=--xla_force_host_platform_device_count={n}",
         ) from err
 
 

@@ -36,6 +36,7 @@ from collections.abc import Callable
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 from jax import Array
 from jax.typing import ArrayLike
 
@@ -419,14 +420,17 @@ def _segment_params(p0: Array, p1: Array, q0: Array, q1: Array) -> tuple[Array, 
     return s, t
 
 
-_CORNERS = jnp.array(
-    [[sx, sy, sz] for sx in (-1.0, 1.0) for sy in (-1.0, 1.0) for sz in (-1.0, 1.0)]
+# NumPy constants (float32: exact, and no promotion of float32 inputs): a module-level JAX
+# array would start JAX's backend at import, before a user can ask for CPU devices
+_CORNERS = np.array(
+    [[sx, sy, sz] for sx in (-1.0, 1.0) for sy in (-1.0, 1.0) for sz in (-1.0, 1.0)],
+    dtype=np.float32,
 )
 
 
 # the 4 edges of a box along each axis: start corners (sign -1 on that axis), shape (3, 4)
-_EDGE_STARTS = jnp.array(
-    [[k for k in range(8) if not (k >> (2 - ax)) & 1] for ax in range(3)], dtype=jnp.int32
+_EDGE_STARTS = np.array(
+    [[k for k in range(8) if not (k >> (2 - ax)) & 1] for ax in range(3)], dtype=np.int32
 )
 
 
