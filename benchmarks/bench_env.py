@@ -1,17 +1,23 @@
 """MorphGap benchmarks (not tests): throughput, the scripted baseline, Monte-Carlo compile time.
 
 Run: ``python benchmarks/bench_env.py [throughput] [baseline] [rigid] [mc-compile]
-[--episodes N] [--default-pipeline]`` (no section: throughput, baseline and mc-compile). Each section runs in a fresh process (cold compile; float32 or
-float64 chosen before any array is built) and merges its figures into
-``benchmarks/results_env.json`` with the load average seen at its start: the 2-core machine
-is shared with other work, so the figures are lower bounds of what a quiet machine gives.
+[--episodes N] [--default-pipeline] [--devices 1,2] [--layout array|scalar] [float32]
+[float64]`` (no section: throughput, baseline and mc-compile). Each section runs in a fresh
+process (cold compile; float32 or float64 and the CPU device count chosen before any array is
+built) and merges its figures into ``benchmarks/results_env.json`` with the load average seen
+at its start and end: the 2-core machine is shared with other work, so the figures are lower
+bounds of what a quiet machine gives.
 
-- throughput: env-steps/s of the vmapped, jitted step at 256 envs (20 ms agent step, 2 ms
+- throughput: env-steps/s of the batched, jitted step at 256 envs (20 ms agent step, 2 ms
   control, 1 kHz RK4 physics, the full morphing dynamics and the clearance to the wall),
-  float32 (``jax_enable_x64`` off) and float64; the default task (position mode), compiled
-  with ``FAST_COMPILE_OPTIONS`` (``--default-pipeline``: XLA's defaults too). Two starts:
-  ``far`` (the reset states, every env over 1 m from the wall) and ``near_wall`` (every env
-  0.4 m before the wall's plane, where the clearance's exact step runs for the batch).
+  float32 (``jax_enable_x64`` off) and float64, on 1 CPU device (``jax.vmap``) and 2
+  (``morphquad.envs.shard_vmap``: one half of the envs per core); the default task (position
+  mode) in ``MorphGapParams.layout`` ``--layout`` (section ``throughput``: array,
+  ``throughput_scalar``: scalar), compiled with ``FAST_COMPILE_OPTIONS``
+  (``--default-pipeline``: XLA's defaults too). Three cases: ``far`` (the reset states, every
+  env over 1 m from the wall), ``near_wall`` (every env 0.4 m before the wall's plane, where
+  the clearance's exact step runs for every env) and ``rollout`` (the scripted baseline with
+  autoreset, 200 warm-up and 100 timed agent steps: the mix a training run sees).
 - baseline: the scripted baseline (planner shape + GPI-ADRC cascade in position mode) on
   held-out episodes (keys from seed 2026, never used in training), success rate and its 95 %
   Wilson interval, outcome counts.
@@ -158,8 +164,9 @@ def throughput(
     steps: int = 20,
     rollout: tuple[int, int] = (200, 100),
     default_pipeline: bool = False,
+    layout: str = "array",
 ) -> dict:
-    """Env-steps/s at 256 envs on ``n_devices`` CPU devices (one: plain vmap)."""
+    """Env-steps/s at 256 envs on ``n_devices`` CPU devices (one: plain vmap), ``layout``."""
     import jax
 
     # before any JAX computation (importing morphquad builds no arrays, but do it first anyway)
@@ -179,10 +186,11 @@ def throughput(
         "n_envs": N_ENVS,
         "n_devices": n_devices,
         "batching": "jax.shard_map over the env axis" if n_devices > 1 else "jax.vmap",
+        "layout": layout,
         "load_avg_start": os.getloadavg()[0],
         "load_avg_start_1_5_15": list(os.getloadavg()),
     }
-    p = MorphGapParams()
+    p = MorphGapParams(layout=layout)
     keys = jax.random.split(jax.random.PRNGKey(0), N_ENVS)
     reset_fn = shard_vmap(lambda k: reset(k, p), devices)
     obs, st = reset_fn(keys)
@@ -360,8 +368,11 @@ def _throughput_section(argv: list[str]) -> None:
         else [1, 2]
     )
     dtypes = [d for d in ("float32", "float64") if d in argv] or ["float32", "float64"]
+    layout = argv[argv.index("--layout") + 1] if "--layout" in argv else "array"
+    extra += ["--layout", layout]
+    section = "throughput" if layout == "array" else f"throughput_{layout}"
     res = json.loads(OUT.read_text()) if OUT.exists() else {}
-    data = dict(res.get("throughput", {}))
+    data = dict(res.get(section, {}))
     data["target_env_steps_per_s"] = TARGET
     data["code"] = _code_state()
     for n in devices:
@@ -380,7 +391,7 @@ def _throughput_section(argv: list[str]) -> None:
                 )
             else:
                 print(key, r["error"], flush=True)
-            _merge("throughput", data)
+            _merge(section, data)
 
 
 def main() -> None:
@@ -396,6 +407,7 @@ def main() -> None:
                 n_devices=int(argv[3]),
                 rollout=(_opt(argv, "--warmup", 200), _opt(argv, "--rollout-steps", 100)),
                 default_pipeline="--default-pipeline" in argv,
+                layout=argv[argv.index("--layout") + 1] if "--layout" in argv else "array",
             )
             print(json.dumps(res))
         elif kind == "baseline":
