@@ -54,7 +54,7 @@ def test_cpu_device_count_after_jax_started():
     with pytest.raises(ConfigError) as err:
         use_cpu_devices(have + 1)
     assert err.value.field == "use_cpu_devices.n"
-    assert err.value.fix is not None and "before importing morphquad" in err.value.fix
+    assert err.value.fix is not None and "at the top of the script" in err.value.fix
     with pytest.raises(ConfigError):
         use_cpu_devices(0)
 

@@ -346,7 +346,16 @@ def _installed_primitive_names() -> set[str]:
     from jax.extend.core import primitives
 
     mods = (primitives, jax.lax)
-    return {v.name for m in mods for v in vars(m).values() if isinstance(v, jcore.Primitive)}
+    names = {v.name for m in mods for v in vars(m).values() if isinstance(v, jcore.Primitive)}
+
+    # custom_vmap's primitive is exported nowhere: take its name from a traced custom_vmap
+    @jax.custom_batching.custom_vmap
+    def ident(x: jax.Array) -> jax.Array:
+        return x
+
+    ident.def_vmap(lambda axis_size, in_batched, x: (x, in_batched[0]))
+    names.update(e.primitive.name for e in jax.make_jaxpr(ident)(1.0).eqns)
+    return names
 
 
 def test_rule_table_names_exist_in_the_installed_jax():
