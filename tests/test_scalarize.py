@@ -355,6 +355,9 @@ def _installed_primitive_names() -> set[str]:
 
     ident.def_vmap(lambda axis_size, in_batched, x: (x, in_batched[0]))
     names.update(e.primitive.name for e in jax.make_jaxpr(ident)(1.0).eqns)
+    from jax._src import pjit  # reshard's primitive: exported by no public module either
+
+    names.add(pjit.reshard_p.name)
     return names
 
 

@@ -153,6 +153,11 @@ _FALLBACK_OK: dict[str, str] = {
         "batch which runs take the exact step, which needs its operands as whole arrays; the "
         "bounds before it are scalarised"
     ),
+    "reshard": (
+        "a sharding change inside jax.shard_map (the PPO example's data-parallel update): on "
+        "the small arrays of one device's block it moves no data, and evaluated as it is it "
+        "keeps its meaning"
+    ),
 }
 """Primitives that strict mode (:func:`strict`) lets fall back to whole-array evaluation on
 small operands (name -> why that is acceptable). Every other primitive the shipped models use
