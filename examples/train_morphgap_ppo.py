@@ -69,10 +69,11 @@ import jax
 def use_cpu_devices(argv: list[str]) -> None:
     """Ask JAX for ``--devices`` CPU devices (default 2, one per core); a no-op once JAX runs.
 
-    ``jax_num_cpu_devices`` only takes effect before JAX's first computation, and importing
-    morphquad already computes (a module-level array), so a script run sets it here, between
-    ``import jax`` and the other imports. A process that already ran JAX (a test importing
-    this file) keeps the devices it has; :func:`make_mesh` uses as many of them as it can.
+    ``jax_num_cpu_devices`` only takes effect before JAX's first computation, so a script run
+    sets it here, before anything else is imported. Unlike
+    :func:`morphquad.envs.use_cpu_devices`, which raises then, a process that already ran JAX
+    (a test importing this file) keeps the devices it has; :func:`make_mesh` uses as many of
+    them as it can.
     """
     pre = argparse.ArgumentParser(add_help=False)
     pre.add_argument("--devices", type=int, default=2)
