@@ -116,3 +116,64 @@ def test_scenario_key_selects_the_integrator():
         scenario_from_dict({"duration": 0.1, "plant": {"integrator": "rk44"}})
     with pytest.raises(mq.ConfigError, match=r"plant\.integrator"):
         Scenario(plant=PlantOptions(integrator="euler"))  # type: ignore[arg-type]
+
+
+def _textbook_rk4(af, s, inp, dt, options):
+    """Classical RK4 with four full evaluations of the dynamics (nothing shared): the
+    independent reference for :func:`rk4_step`, which shares stages 2 and 3's geometry."""
+    from morphquad.frames import quat_normalize
+    from morphquad.plant import dynamics
+
+    no_lag = ~(af.rotor_time_constant > 0)
+    s = eqx.tree_at(lambda x: x.rotor_speed, s, jnp.where(no_lag, inp.rotor_command, s.rotor_speed))
+
+    def f(x):
+        return dynamics(x, inp, af, options)
+
+    def ax(a, k):
+        return jax.tree_util.tree_map(lambda ki, si: si + a * ki, k, s)
+
+    k1 = f(s)
+    k2 = f(ax(dt / 2, k1))
+    k3 = f(ax(dt / 2, k2))
+    k4 = f(ax(dt, k3))
+    tot = jax.tree_util.tree_map(lambda a, b, c, d: a + 2 * b + 2 * c + d, k1, k2, k3, k4)
+    new = ax(dt, jax.tree_util.tree_map(lambda a: a / 6, tot))
+    return eqx.tree_at(lambda x: x.quat_wb, new, quat_normalize(new.quat_wb))
+
+
+@pytest.mark.parametrize("inertia_rate", [True, False])
+def test_rk4_shared_geometry_equals_the_textbook_step(af, inertia_rate):
+    # stages 2 and 3 share one geometry (their arm angles are the same number, theta + dt/2
+    # rate); with the arms moving (0.3 rad/s, and mixed rates below) the step must equal four
+    # full evaluations. Tolerance 1e-12 of each leaf's scale: XLA may fuse the two programs
+    # differently (float64 rounding only); in practice the values agree bit for bit.
+    options = PlantOptions(inertia_rate=inertia_rate)
+    s, inp = _tumbling(af)
+    for rate in (jnp.full(4, 0.3), jnp.array([2.0, -1.5, 0.0, 3.0])):
+        i = eqx.tree_at(lambda x: x.arm_rate, inp, rate)
+        got = jax.jit(lambda a, b: rk4_step(a, b, 0.002, af, options))(s, i)
+        ref = jax.jit(lambda a, b: _textbook_rk4(af, a, b, 0.002, options))(s, i)
+        for g, r in zip(
+            jax.tree_util.tree_leaves(got), jax.tree_util.tree_leaves(ref), strict=True
+        ):
+            np.testing.assert_allclose(g, r, rtol=0, atol=1e-12 * (1 + float(jnp.max(jnp.abs(r)))))
+
+
+def test_rk4_gradient_with_moving_arms_equals_the_textbook_gradient(af):
+    # jax.grad through the shared geometry equals the gradient of the textbook step (the
+    # gradient is a feature: the shared form must not change it). Tolerance as above.
+    s, inp = _tumbling(af)
+    options = PlantOptions()
+
+    def loss(step, rate):
+        i = eqx.tree_at(lambda x: x.arm_rate, inp, rate)
+        new = step(s, i)
+        return jnp.sum(new.omega_b**2) + jnp.sum(new.vel_w * jnp.array([1.0, 2.0, 3.0]))
+
+    rate = jnp.array([2.0, -1.5, 0.5, 3.0])
+    g = jax.jit(jax.grad(lambda r: loss(lambda a, b: rk4_step(a, b, 0.002, af, options), r)))(rate)
+    ref = jax.jit(
+        jax.grad(lambda r: loss(lambda a, b: _textbook_rk4(af, a, b, 0.002, options), r))
+    )(rate)
+    np.testing.assert_allclose(g, ref, rtol=1e-12, atol=1e-15)

@@ -252,6 +252,11 @@ def rk4_step(
     in the same order): XLA then compiles one copy of the dynamics instead of three, a
     quarter less of XLA's time on the Monte-Carlo batch (docs/decisions.md, "Closed-loop
     compile and throughput (issue 15)").
+
+    The arm angles' derivative is the held ``inp.arm_rate``, so stages 2 and 3 sit at the
+    same arm angles ``theta + dt/2 rate`` (the same floating-point value): their
+    :func:`geometry` (mass properties, ``dJ/dt``, effectiveness) is computed once and shared,
+    three geometries per step instead of four.
     """
     no_lag = ~(airframe.rotor_time_constant > 0)
     state = eqx.tree_at(
@@ -265,16 +270,22 @@ def rk4_step(
         k1 = f(state)
     dtype = state.pos_w.dtype
     # stage i: k_i = f(state + c_i k_(i-1)); the sum k1 + 2 k2 + 2 k3 + k4 in that order
-    coeffs = jnp.stack(
-        [jnp.asarray([dt / 2, dt / 2, dt], dtype), jnp.asarray([2.0, 2.0, 1.0], dtype)], -1
-    )
+    c = jnp.asarray([dt / 2, dt / 2, dt], dtype)
+    coeffs = jnp.stack([c, jnp.asarray([2.0, 2.0, 1.0], dtype)], -1)
+    # every stage's arm derivative is inp.arm_rate: the stage's arm angles are theta + c rate
+    rate = inp.arm_rate
+    geo_mid = geometry(airframe, state.arm_angle + c[0] * rate, rate, options)
+    geo_end = geometry(airframe, state.arm_angle + c[2] * rate, rate, options)
+    geos = jax.tree_util.tree_map(lambda a, b: jnp.stack([a, a, b]), geo_mid, geo_end)
 
-    def stage(carry: tuple[PlantState, PlantState], cw: Array) -> tuple[Any, None]:
-        k_prev, acc = carry
-        k = f(_axpy(cw[0], k_prev, state))
+    def stage(
+        carry: tuple[PlantState, PlantState], xs: tuple[Array, Geometry]
+    ) -> tuple[Any, None]:
+        (k_prev, acc), (cw, geo) = carry, xs
+        k = f(_axpy(cw[0], k_prev, state), geo)
         return (k, jax.tree_util.tree_map(lambda a, b: a + cw[1] * b, acc, k)), None
 
-    (_, total), _ = jax.lax.scan(stage, (k1, k1), coeffs)
+    (_, total), _ = jax.lax.scan(stage, (k1, k1), (coeffs, geos))
     incr = jax.tree_util.tree_map(lambda a: a / 6, total)
     new = _axpy(dt, incr, state)
     return cast("PlantState", eqx.tree_at(lambda s: s.quat_wb, new, quat_normalize(new.quat_wb)))

@@ -35,6 +35,8 @@ from ..errors import ExitStatus
 from ..frames import euler_from_quat, euler_rate_matrix, quat_to_rotmat
 from ..morphing import Hold
 from ..scalarize import scan_scalarized
+from ..plant import PlantState
+from ..sim.collision import SampleClearance, state_clearance
 from ..sim.model import SimModel
 from ..sim.run import SampleCarry, initial_carry, sample_step
 from ..sim.stages import DEFAULT_STAGES, Command, ControlState, Stages
@@ -313,9 +315,24 @@ def rates_control(
     )
 
 
+def _clearance_stage(params: MorphGapParams) -> Any:
+    """The clearance stage with the task's threshold of the exact step (``exact_clearance_within``)."""
+    within = params.exact_clearance_within
+
+    def clearance(model: SimModel, state: PlantState, cog: Array) -> SampleClearance:
+        if model.world is None:  # the template always has its wall (params._template)
+            raise ValueError("MorphGap: the model has no world")
+        return state_clearance(
+            model.world, model.airframe, state.pos_w, state.quat_wb, state.arm_angle, cog, within
+        )
+
+    return clearance
+
+
 def _stages(params: MorphGapParams, action: Array) -> Stages:
+    base = DEFAULT_STAGES._replace(clearance=_clearance_stage(params))
     if params.action_mode == "position":
-        return DEFAULT_STAGES
+        return base
     a = jnp.clip(action[:4], -1.0, 1.0)
     m0 = params.template.controller.airframe
     hover = mass_properties(m0, jnp.full(4, X_SHAPE, a.dtype)).mass * params.template.plant.gravity
@@ -326,7 +343,7 @@ def _stages(params: MorphGapParams, action: Array) -> Stages:
     def control(model: SimModel, cs: ControlState, meas: Measurement, t: Array) -> Any:
         return rates_control(model, cs, meas, t, command)
 
-    return DEFAULT_STAGES._replace(control=control)
+    return base._replace(control=control)
 
 
 def _physics(

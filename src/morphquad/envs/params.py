@@ -128,6 +128,12 @@ class MorphGapParams(eqx.Module):
         layout: :data:`Layout` (static): ``"scalar"`` for batches (vector envs, training),
             ``"array"`` (the default) compiles in about half the time.
         rigid: freeze the arms at the X shape (no arm actions).
+        exact_clearance_within: the wall clearance's exact step runs where a part's bound is
+            below this (m, static; :func:`morphquad.sim.collision.sample_clearance`). Every
+            value >= 0 gives the same contacts, hence the same episodes; ``info["clearance"]``
+            is exact below it and a lower bound above. The default 0 runs the exact step only
+            where a bound is negative (a contact is possible): the simulator's 0.5 m costs a
+            third of the throughput where envs fly through the opening (docs/decisions.md).
         agent_dt: agent step (s). control_dt: inner-loop sample (s). physics_substeps: RK4
             steps per control sample (physics at ``physics_substeps / control_dt`` Hz).
         max_episode_steps: agent steps before truncation.
@@ -165,6 +171,7 @@ class MorphGapParams(eqx.Module):
     action_mode: ActionMode = eqx.field(static=True, default="position")
     layout: Layout = eqx.field(static=True, default="array")
     rigid: bool = eqx.field(static=True, default=False)
+    exact_clearance_within: float = eqx.field(static=True, default=0.0)
     agent_dt: float = eqx.field(static=True, default=0.02)
     control_dt: float = eqx.field(static=True, default=0.002)
     physics_substeps: int = eqx.field(static=True, default=2)
@@ -214,6 +221,7 @@ class MorphGapParams(eqx.Module):
             ("start_position_noise", "m"),
             ("start_velocity_noise", "m/s"),
             ("max_observation_delay", "s"),
+            ("exact_clearance_within", "m"),
         ):
             check_number(getattr(self, name), f"{p}.{name}", NONNEG, unit=unit)
         check_choice(self.action_mode, f"{p}.action_mode", ActionMode)

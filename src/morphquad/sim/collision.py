@@ -11,7 +11,8 @@ sample. The simulator therefore computes, per sample (:func:`sample_clearance`):
    centre to the piece grown by the bounding box's half sizes. Two boxes with the same axes
    are apart by exactly that, and the part lies inside its bounding box, so the value is never
    above the part's true signed distance (negative values included: docs/decisions.md);
-2. where any bound is below :data:`EXACT_WITHIN` (m), the **exact** distance
+2. where any bound is below :data:`EXACT_WITHIN` (m; ``exact_within`` of
+   :func:`sample_clearance`), the **exact** distance
    (:func:`morphquad.world.disc_box_distance`, :func:`~morphquad.world.capsule_box_distance`,
    :func:`~morphquad.world.box_box_distance`) of each part to its :data:`REFINED_PIECES`
    nearest pieces by bound;
@@ -19,7 +20,10 @@ sample. The simulator therefore computes, per sample (:func:`sample_clearance`):
 
 The logged minimum is therefore exact whenever the vehicle is within :data:`EXACT_WITHIN`
 of an obstacle and the closest pair is among the refined ones, and a lower bound otherwise
-(never above the exact value of :func:`morphquad.world.vehicle_clearance`). In a single run the
+(never above the exact value of :func:`morphquad.world.vehicle_clearance`). Every threshold
+``>= 0`` finds the same contacts (a negative exact distance has a negative bound, so it is
+refined): a smaller one only makes the logged value a bound over more of the flight, and
+costs less (MorphGap uses 0, ``MorphGapParams.exact_clearance_within``). In a single run the
 exact step is skipped (``lax.cond``) on the samples where every bound exceeds
 :data:`EXACT_WITHIN`. Under ``vmap`` (a batch of ``B``) it runs on the near envs only: none
 near, skipped; otherwise those envs are gathered in passes of ``ceil(B /``
@@ -32,6 +36,7 @@ Everything is jit-, vmap- and grad-able with respect to the vehicle's and the wa
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable
 from typing import Any
 
@@ -41,6 +46,7 @@ import jax.numpy as jnp
 from jax import Array
 
 from ..airframe import Airframe, footprint, mass_properties
+from ..config.validators import NONNEG, check_number
 from ..frames import quat_to_rotmat
 from ..world import (
     Parts,
@@ -126,6 +132,23 @@ def _arm_radius(parts: Parts) -> Array:
     return jnp.broadcast_to(jnp.asarray(parts.arm_radius), parts.disc_radius.shape)
 
 
+def _in_axes(rt: Array, v: Array) -> Array:
+    """``v`` in every piece's axes: ``rt[p] @ v[..., p, :]`` (m), shape (n, P, 3).
+
+    ``rt`` (P, 3, 3) holds each piece's axes as rows, ``v`` is (n, 3) (the same vectors for
+    every piece) or (n, P, 3). Written as three products and sums rather than an ``einsum``:
+    under ``vmap`` a batched contraction of 3-vectors becomes a dot of tiny matrices, which
+    XLA's CPU backend runs several times slower than the elementwise form.
+    """
+    if v.ndim == 2:
+        v = v[:, None, :]
+    return (
+        rt[None, :, :, 0] * v[..., 0:1]
+        + rt[None, :, :, 1] * v[..., 1:2]
+        + rt[None, :, :, 2] * v[..., 2:3]
+    )
+
+
 def clearance_bounds(parts: Parts, center: Array, rot: Array, half: Array) -> Array:
     """Lower bounds (m) of every part's signed distance to every piece (see the module doc).
 
@@ -141,15 +164,16 @@ def clearance_bounds(parts: Parts, center: Array, rot: Array, half: Array) -> Ar
     rt = jnp.swapaxes(rot, -1, -2)  # (P, 3, 3): rows = the piece's axes
 
     def local(p: Array) -> Array:  # (n, 3) world points -> (n, P, 3) piece coordinates
-        return jnp.einsum("pij,npj->npi", rt, p[:, None, :] - center)
+        return _in_axes(rt, p[:, None, :] - center)
 
-    n_loc = jnp.einsum("pij,nj->npi", rt, parts.disc_normal)
+    n_loc = _in_axes(rt, parts.disc_normal)
     e_disc = parts.disc_radius[:, None, None] * _safe_sqrt(1.0 - n_loc * n_loc)
     mid = 0.5 * (parts.arm_start + parts.arm_end)
-    e_arm = jnp.abs(jnp.einsum("pij,nj->npi", rt, 0.5 * (parts.arm_end - parts.arm_start)))
+    e_arm = jnp.abs(_in_axes(rt, 0.5 * (parts.arm_end - parts.arm_start)))
     e_arm = e_arm + _arm_radius(parts)[:, None, None]
-    r_body = jnp.einsum("pij,jk->pik", rt, parts.body_rot)
-    e_body = jnp.einsum("pik,k->pi", jnp.abs(r_body), parts.body_half)
+    # row k of r_body: the body's axis k in the pieces' axes, (3, P, 3)
+    r_body = _in_axes(rt, jnp.swapaxes(parts.body_rot, -1, -2))
+    e_body = jnp.sum(jnp.abs(r_body) * parts.body_half[:, None, None], 0)  # (P, 3)
     d_disc = _sdf(local(parts.disc_center), half + e_disc)
     d_arm = _sdf(local(mid), half + e_arm)
     d_body = _sdf(local(parts.body_center[None]), half + e_body[None])
@@ -200,19 +224,14 @@ def _refine(parts: Parts, center: Array, rot: Array, half: Array, bound: Array) 
 _Args = tuple[Parts, Array, Array, Array, Array]
 
 
-def _near(args: _Args) -> Array:
-    return jnp.min(_sg(args[-1])) < EXACT_WITHIN
+def _near(args: _Args, within: float) -> Array:
+    return jnp.min(_sg(args[-1])) < within
 
 
-def _cond_refine(args: _Args) -> Array:
-    """The exact step where a bound is within :data:`EXACT_WITHIN`, skipped elsewhere."""
-    out: Array = jax.lax.cond(_near(args), lambda a: _refine(*a), lambda a: a[-1], args)
+def _cond_refine(args: _Args, within: float) -> Array:
+    """The exact step where a bound is within ``within`` (m), skipped elsewhere."""
+    out: Array = jax.lax.cond(_near(args, within), lambda a: _refine(*a), lambda a: a[-1], args)
     return out
-
-
-@jax.custom_batching.custom_vmap
-def _batched_gate(args: _Args) -> Array:
-    return _cond_refine(args)
 
 
 def _slots(batch: int, divisor: int) -> int:
@@ -228,12 +247,13 @@ def _take(args: _Args, batched: list[bool], idx: Array) -> _Args:
     return rebuilt
 
 
-@_batched_gate.def_vmap
-def _batched_gate_rule(axis_size: int, in_batched: Any, args: _Args) -> tuple[Array, bool]:
+def _compacted(
+    axis_size: int, in_batched: Any, args: _Args, within: float
+) -> tuple[Array, bool]:
     """Under ``vmap``: the exact step for the near envs only (compaction).
 
     A plain ``lax.cond`` would become a select running the exact step for every env. Here
-    the envs with a bound under :data:`EXACT_WITHIN` are counted: none, the bounds are
+    the envs with a bound under ``within`` are counted: none, the bounds are
     returned; otherwise their inputs are gathered, in passes of ``ceil(B /``
     :data:`COMPACT_DIVISOR` ``)`` slots when that many suffice and of ``ceil(B /``
     :data:`CHUNK_DIVISOR` ``)`` otherwise (a loop of ``ceil(count / slots)`` trips), the exact
@@ -245,7 +265,7 @@ def _batched_gate_rule(axis_size: int, in_batched: Any, args: _Args) -> tuple[Ar
     axes = jax.tree_util.tree_unflatten(
         jax.tree_util.tree_structure(args), [0 if b else None for b in batched]
     )
-    near = jax.vmap(_near, in_axes=(axes,))(args)
+    near = jax.vmap(lambda a: _near(a, within), in_axes=(axes,))(args)
     bound = args[-1]
     if not batched[-1]:
         bound = jnp.broadcast_to(bound, (axis_size, *bound.shape))
@@ -276,39 +296,67 @@ def _batched_gate_rule(axis_size: int, in_batched: Any, args: _Args) -> tuple[Ar
     return out, True
 
 
-@jax.custom_jvp
-def _gated_refine(args: _Args) -> Array:
-    """:func:`_cond_refine`, batched by :func:`_batched_gate_rule`."""
-    out: Array = _batched_gate(args)
-    return out
+@functools.cache
+def _gate(within: float) -> Callable[[_Args], Array]:
+    """:func:`_cond_refine` at threshold ``within`` (m), batched by :func:`_compacted`.
+
+    One function per threshold (cached), so that the threshold is a constant of the traced
+    program. ``custom_vmap`` has no reverse-mode rule, so a ``custom_jvp`` differentiates the
+    plain conditional instead: the tangent is the exact step's where the bound is near and
+    the bound's elsewhere, as a select (a ``lax.cond`` there cannot be transposed once vmapped
+    inside ``grad``: JAX 0.10.2).
+    """
+
+    @jax.custom_batching.custom_vmap
+    def batched_gate(args: _Args) -> Array:
+        return _cond_refine(args, within)
+
+    @batched_gate.def_vmap
+    def rule(axis_size: int, in_batched: Any, args: _Args) -> tuple[Array, bool]:
+        return _compacted(axis_size, in_batched, args, within)
+
+    @jax.custom_jvp
+    def gated(args: _Args) -> Array:
+        out: Array = batched_gate(args)
+        return out
+
+    @gated.defjvp
+    def gated_jvp(primals: tuple[_Args], tangents: tuple[_Args]) -> tuple[Array, Array]:
+        out = gated(*primals)
+        _, tan_exact = jax.jvp(lambda a: _refine(*a), primals, tangents)
+        tan = jnp.where(_near(primals[0], within), tan_exact, tangents[0][-1])
+        return out, tan
+
+    return gated
 
 
-@_gated_refine.defjvp
-def _gated_refine_jvp(primals: tuple[_Args], tangents: tuple[_Args]) -> tuple[Array, Array]:
-    # custom_vmap has no reverse-mode rule: differentiate the plain conditional instead. The
-    # tangent is the exact step's where the bound is near, the bound's elsewhere, as a select
-    # (a lax.cond here cannot be transposed once vmapped inside grad: JAX 0.10.2)
-    out = _gated_refine(*primals)
-    _, tan_exact = jax.jvp(lambda a: _refine(*a), primals, tangents)
-    tan = jnp.where(_near(primals[0]), tan_exact, tangents[0][-1])
-    return out, tan
+def _within(exact_within: Any) -> float:
+    """``exact_within`` checked: a finite number of metres, at least 0 (a static constant)."""
+    return check_number(exact_within, "exact_within", NONNEG, unit="m")
 
 
-def sample_clearance(world: World, parts: Parts) -> SampleClearance:
+def sample_clearance(
+    world: World, parts: Parts, exact_within: float = EXACT_WITHIN
+) -> SampleClearance:
     """The clearance of one vehicle to ``world`` at one sample (module docstring).
 
     Args:
         world: the obstacles (walls, boxes, ground); not empty.
         parts: the vehicle's parts in the world frame, no batch axes.
+        exact_within: the exact step runs where a bound is below this (m, a Python number,
+            at least 0; default :data:`EXACT_WITHIN`). Any value >= 0 detects every contact
+            the exact distances give: a negative exact distance has a negative bound, which
+            is below the threshold, so the pair is refined. Above it the minimum is a bound.
 
     Returns:
         The minimum (m), and the indices of the closest part and obstacle.
     """
+    within = _within(exact_within)
     pc = pieces(world)
     cols = []
     if pc.labels:
         bound = clearance_bounds(parts, pc.center, pc.rot, pc.half)
-        d = _gated_refine((parts, pc.center, pc.rot, pc.half, bound))
+        d = _gate(within)((parts, pc.center, pc.rot, pc.half, bound))
         cols.append(d)
     if world.ground_z is not None:
         g = world.ground_z
@@ -344,6 +392,7 @@ def state_clearance(
     quat_wb: Array,
     arm_angle: Array,
     cog: Array | None = None,
+    exact_within: float = EXACT_WITHIN,
 ) -> SampleClearance:
     """The clearance of the plant state's vehicle (CoG ``pos_w``) to ``world``.
 
@@ -358,9 +407,10 @@ def state_clearance(
         arm_angle: arm angles (rad), (4,).
         cog: the CoG at ``arm_angle`` (m, FRD body frame, (3,)) if already known; None:
             computed (:func:`morphquad.airframe.mass_properties`).
+        exact_within: the threshold of the exact step (m, :func:`sample_clearance`).
     """
     fp = footprint(airframe, arm_angle)
     if cog is None:
         cog = mass_properties(airframe, arm_angle).cog
     origin = pos_w - quat_to_rotmat(quat_wb) @ cog
-    return sample_clearance(world, vehicle_parts(fp, origin, quat_wb))
+    return sample_clearance(world, vehicle_parts(fp, origin, quat_wb), exact_within)
