@@ -278,9 +278,7 @@ def rk4_step(
     geo_end = geometry(airframe, state.arm_angle + c[2] * rate, rate, options)
     geos = jax.tree_util.tree_map(lambda a, b: jnp.stack([a, a, b]), geo_mid, geo_end)
 
-    def stage(
-        carry: tuple[PlantState, PlantState], xs: tuple[Array, Geometry]
-    ) -> tuple[Any, None]:
+    def stage(carry: tuple[PlantState, PlantState], xs: tuple[Array, Geometry]) -> tuple[Any, None]:
         (k_prev, acc), (cw, geo) = carry, xs
         k = f(_axpy(cw[0], k_prev, state), geo)
         return (k, jax.tree_util.tree_map(lambda a, b: a + cw[1] * b, acc, k)), None

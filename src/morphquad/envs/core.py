@@ -34,8 +34,8 @@ from ..disturbances import Gust
 from ..errors import ExitStatus
 from ..frames import euler_from_quat, euler_rate_matrix, quat_to_rotmat
 from ..morphing import Hold
-from ..scalarize import scan_scalarized
 from ..plant import PlantState
+from ..scalarize import scan_scalarized
 from ..sim.collision import SampleClearance, state_clearance
 from ..sim.model import SimModel
 from ..sim.run import SampleCarry, initial_carry, sample_step

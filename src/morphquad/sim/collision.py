@@ -247,9 +247,7 @@ def _take(args: _Args, batched: list[bool], idx: Array) -> _Args:
     return rebuilt
 
 
-def _compacted(
-    axis_size: int, in_batched: Any, args: _Args, within: float
-) -> tuple[Array, bool]:
+def _compacted(axis_size: int, in_batched: Any, args: _Args, within: float) -> tuple[Array, bool]:
     """Under ``vmap``: the exact step for the near envs only (compaction).
 
     A plain ``lax.cond`` would become a select running the exact step for every env. Here
