@@ -1,7 +1,7 @@
 """MorphGap benchmarks (not tests): throughput, the scripted baseline, Monte-Carlo compile time.
 
 Run: ``python benchmarks/bench_env.py [throughput] [baseline] [rigid] [mc-compile]
-[--episodes N] [--default-pipeline] [--devices 1,2] [--layout array|scalar] [float32]
+[--episodes N] [--compare-pipelines] [--devices 1,2] [--layout array|scalar] [float32]
 [float64]`` (no section: throughput, baseline and mc-compile). Each section runs in a fresh
 process (cold compile; float32 or float64 and the CPU device count chosen before any array is
 built) and merges its figures into ``benchmarks/results_env.json`` with the load average seen
@@ -13,11 +13,15 @@ bounds of what a quiet machine gives.
   float32 (``jax_enable_x64`` off) and float64, on 1 CPU device (``jax.vmap``) and 2
   (``morphquad.envs.shard_vmap``: one half of the envs per core); the default task (position
   mode) in ``MorphGapParams.layout`` ``--layout`` (section ``throughput``: array,
-  ``throughput_scalar``: scalar), compiled with ``FAST_COMPILE_OPTIONS``
-  (``--default-pipeline``: XLA's defaults too). Three cases: ``far`` (the reset states, every
-  env over 1 m from the wall), ``near_wall`` (every env 0.4 m before the wall's plane, where
-  the clearance's exact step runs for every env) and ``rollout`` (the scripted baseline with
-  autoreset, 200 warm-up and 100 timed agent steps: the mix a training run sees).
+  ``throughput_scalar``: scalar), compiled with ``morphquad.envs.compiler_options_for`` the
+  task (``--compare-pipelines``: the other option set too). Cases: ``far`` (the reset states,
+  every env over 1 m from the wall, zero actions), ``near_wall`` (every env 0.4 m before the
+  wall's plane: every bound within 0.5 m, none negative), ``near_wall_exact_0.5`` (the same
+  states with ``exact_clearance_within = 0.5``, the simulator's threshold: the clearance's
+  exact step for every env), ``rollout`` (the scripted baseline with autoreset by
+  ``morphquad.envs.reset_done``, 200 warm-up then 3 timed runs of 100 agent steps: the mix a
+  training run sees) and ``rollout_exact_0.5`` (the same at the 0.5 m threshold). Each rate is
+  the median of three timed runs (``best`` and ``runs`` beside it).
 - baseline: the scripted baseline (planner shape + GPI-ADRC cascade in position mode) on
   held-out episodes (keys from seed 2026, never used in training), success rate and its 95 %
   Wilson interval, outcome counts.
@@ -62,11 +66,12 @@ def _cpu_s() -> float:
     return r.ru_utime + r.ru_stime
 
 
-def _timed(f, state, steps: int, repeats: int = 3) -> tuple[float, float]:
-    """Best wall time of ``steps`` calls of ``f`` from ``state``, and its processor/wall."""
+def _timed(f, state, steps: int, repeats: int = 3) -> tuple[list[float], float]:
+    """Wall times of ``repeats`` runs of ``steps`` calls of ``f`` from ``state``, and the
+    processor/wall ratio of the fastest."""
     import jax
 
-    best, ratio = float("inf"), 0.0
+    walls, ratio = [], 0.0
     for _ in range(repeats):
         s = state
         t0, c0 = time.perf_counter(), _cpu_s()
@@ -74,54 +79,52 @@ def _timed(f, state, steps: int, repeats: int = 3) -> tuple[float, float]:
             o, s, *_ = f(s)
         jax.block_until_ready(o)
         wall = time.perf_counter() - t0
-        if wall < best:
-            best, ratio = wall, (_cpu_s() - c0) / wall
-    return best, ratio
+        if not walls or wall < min(walls):
+            ratio = (_cpu_s() - c0) / wall
+        walls.append(wall)
+    return walls, ratio
 
 
-def _rollout_fn(p, devices):
+def _rates(walls: list[float], steps: int) -> dict:
+    """env-steps/s of each timed run: the median (the headline), the best and all of them."""
+    import numpy as np
+
+    r = [N_ENVS * steps / w for w in walls]
+    return {"median": float(np.median(r)), "best": max(r), "runs": r}
+
+
+def _rollout_fn(p, devices, opts):
     """The scripted baseline with autoreset: one batched, compiled agent step of the mix.
 
-    Each device's block resets its ended envs (``lax.cond``: only when one has ended), as the
-    PPO example's rollout and ``MorphGapVectorEnv`` do.
+    Each device's block replaces its ended envs by fresh episodes with
+    ``morphquad.envs.reset_done`` (only those envs are reset).
     """
     import jax
     import jax.numpy as jnp
 
-    from morphquad.envs import MorphGapParams, reset, shard_batched, step
+    from morphquad.envs import reset_done, shard_batched, step
     from morphquad.envs.baseline import ScriptedPolicy, scripted_policy, scripted_shape
 
-    pol = ScriptedPolicy(jnp.asarray(scripted_shape(MorphGapParams())))
+    pol = ScriptedPolicy(jnp.asarray(scripted_shape(p)))
     v_step = jax.vmap(lambda k, s, o: step(k, s, scripted_policy(pol, o, p), p))
-    v_reset = jax.vmap(lambda k: reset(k, p))
 
     def block_step(keys, obs, state):
         ks = jax.vmap(jax.random.split)(keys)
         obs2, st2, _, term, trunc, info = v_step(ks[:, 0], state, obs)
         done = term | trunc
-
-        def fresh(carry):  # the next episode, taken where this one ended
-            obs0, st0 = v_reset(ks[:, 1])
-
-            def pick(a, b):
-                return jnp.where(done.reshape((-1,) + (1,) * (a.ndim - 1)), a, b)
-
-            return jax.tree_util.tree_map(pick, (obs0, st0), carry)
-
-        obs2, st2 = jax.lax.cond(jnp.any(done), fresh, lambda c: c, (obs2, st2))
+        obs2, st2 = reset_done(ks[:, 1], done, obs2, st2, p)
         return obs2, st2, done, info["success"], info["clearance"]
 
-    return shard_batched(block_step, devices)
+    return shard_batched(block_step, devices, opts)
 
 
-def _rollout(p, devices, reset_fn, warmup: int, steps: int) -> dict:
-    """Rollout case: warm-up ``warmup`` agent steps from reset, then ``steps`` timed ones."""
+def _rollout(p, devices, reset_fn, warmup: int, steps: int, opts, windows: int = 3) -> dict:
+    """Rollout: ``warmup`` untimed agent steps from reset, then ``windows`` timed runs of
+    ``steps`` (the episodes go on from one run to the next)."""
     import jax
     import numpy as np
 
-    from morphquad.sim.collision import EXACT_WITHIN
-
-    f = _rollout_fn(p, devices)
+    f = _rollout_fn(p, devices, opts)
     keys0 = jax.random.split(jax.random.PRNGKey(1), N_ENVS)
     obs, st = reset_fn(keys0)
     base = jax.random.PRNGKey(2)
@@ -132,29 +135,33 @@ def _rollout(p, devices, reset_fn, warmup: int, steps: int) -> dict:
     obs, st = out[0], out[1]
     for i in range(1, warmup):
         obs, st, *_ = f(jax.random.split(jax.random.fold_in(base, i), N_ENVS), obs, st)
-    keys = [jax.random.split(jax.random.fold_in(base, warmup + i), N_ENVS) for i in range(steps)]
-    jax.block_until_ready((obs, keys))
-    rows = []
-    t0, c0 = time.perf_counter(), _cpu_s()
-    for k in keys:
-        obs, st, done, ok, clr = f(k, obs, st)
-        rows.append((done, ok, clr))
-    jax.block_until_ready(obs)
-    wall = time.perf_counter() - t0
-    cpu = _cpu_s() - c0
+    walls, cpus, rows = [], [], []
+    for w in range(windows):
+        keys = [
+            jax.random.split(jax.random.fold_in(base, warmup + w * steps + i), N_ENVS)
+            for i in range(steps)
+        ]
+        jax.block_until_ready((obs, keys))
+        t0, c0 = time.perf_counter(), _cpu_s()
+        for k in keys:
+            obs, st, done, ok, clr = f(k, obs, st)
+            rows.append((done, ok, clr))
+        jax.block_until_ready(obs)
+        walls.append(time.perf_counter() - t0)
+        cpus.append(_cpu_s() - c0)
     done, ok, clr = (np.stack([np.asarray(r[j]) for r in rows]) for j in range(3))
-    near = clr < EXACT_WITHIN  # (steps, envs): the clearance's exact step for this env
-    blocks = near.reshape(steps, len(devices), -1).any(axis=2)  # per device's block
+    within = p.exact_clearance_within
     return {
         "compile_s": compile_s,
-        "env_steps_per_s": N_ENVS * steps / wall,
+        "env_steps_per_s": _rates(walls, steps),
         "warmup_steps": warmup,
-        "timed_steps": steps,
-        "cpu_per_wall": cpu / wall,
+        "timed_steps": steps * windows,
+        "cpu_per_wall": sum(cpus) / sum(walls),
         "episodes_ended": int(done.sum()),
         "successes": int(ok.sum()),
-        "fraction_envs_near_wall": float(near.mean()),
-        "fraction_steps_exact_branch_per_block": float(blocks.mean()),
+        "fraction_env_steps_within_0.5_m": float((clr < 0.5).mean()),
+        "exact_clearance_within_m": within,
+        "fraction_env_steps_exact_step": float((clr < within).mean()) if within > 0 else None,
     }
 
 
@@ -163,7 +170,7 @@ def throughput(
     n_devices: int = 1,
     steps: int = 20,
     rollout: tuple[int, int] = (200, 100),
-    default_pipeline: bool = False,
+    compare_pipelines: bool = False,
     layout: str = "array",
 ) -> dict:
     """Env-steps/s at 256 envs on ``n_devices`` CPU devices (one: plain vmap), ``layout``."""
@@ -176,8 +183,8 @@ def throughput(
     import equinox as eqx
     import jax.numpy as jnp
 
-    from morphquad.envs import MorphGapParams, reset, shard_vmap, step
-    from morphquad.scalarize import FAST_COMPILE_OPTIONS
+    from morphquad.envs import MorphGapParams, compiler_options_for, reset, shard_vmap, step
+    from morphquad.scalarize import COMPILER_OPTIONS, FAST_COMPILE_OPTIONS
 
     devices = jax.local_devices()
     assert len(devices) == n_devices, devices
@@ -191,41 +198,58 @@ def throughput(
         "load_avg_start_1_5_15": list(os.getloadavg()),
     }
     p = MorphGapParams(layout=layout)
+    # the simulator's threshold: the clearance's exact step wherever a bound is within 0.5 m
+    p_exact = MorphGapParams(layout=layout, exact_clearance_within=0.5)
     keys = jax.random.split(jax.random.PRNGKey(0), N_ENVS)
     reset_fn = shard_vmap(lambda k: reset(k, p), devices)
     obs, st = reset_fn(keys)
     acts = jnp.zeros((N_ENVS, p.action_dim), obs.dtype)
-    # every env 0.4 m before the wall's plane: the clearance's exact step runs at every sample
-    # (it runs for the whole batch, or device's block, once one env is within EXACT_WITHIN)
+    # every env 0.4 m before the wall's plane: every bound within 0.5 m, none negative
     pos = st.sim.plant.pos_w.at[:, 0].set(st.episode.opening[:, 0] - 0.4)
     near = eqx.tree_at(lambda s: s.sim.plant.pos_w, st, pos)
-    pipelines = [("fast_compile", FAST_COMPILE_OPTIONS)]
-    if default_pipeline:
-        pipelines.append(("default_pipeline", None))
-    for name, opts in pipelines:
+    names = {
+        id(FAST_COMPILE_OPTIONS): "FAST_COMPILE_OPTIONS",
+        id(COMPILER_OPTIONS): "COMPILER_OPTIONS",
+    }
+    library = compiler_options_for(p)
+    lib_name = "COMPILER_OPTIONS" if library == COMPILER_OPTIONS else "FAST_COMPILE_OPTIONS"
+    pipelines = [("library", library, lib_name)]
+    if compare_pipelines:
+        other = FAST_COMPILE_OPTIONS if lib_name == "COMPILER_OPTIONS" else COMPILER_OPTIONS
+        pipelines.append(("other", other, names[id(other)]))
+    for name, opts, opts_name in pipelines:
         g = shard_vmap(lambda k, s, a: step(k, s, a, p), devices, compiler_options=opts)
+        g_exact = shard_vmap(lambda k, s, a: step(k, s, a, p_exact), devices, compiler_options=opts)
 
         def f(s, g=g):
+            return g(keys, s, acts)
+
+        def f_exact(s, g=g_exact):
             return g(keys, s, acts)
 
         t0 = time.perf_counter()
         o, *_ = f(st)
         jax.block_until_ready(o)
         compile_s = time.perf_counter() - t0
-        (far_s, far_cpu), (near_s, near_cpu) = _timed(f, st, steps), _timed(f, near, steps)
+        jax.block_until_ready(f_exact(st)[0])
+        (far_w, far_cpu), (near_w, near_cpu) = _timed(f, st, steps), _timed(f, near, steps)
+        ex_w, ex_cpu = _timed(f_exact, near, steps)
+        far = _rates(far_w, steps)
         out[name] = {
+            "compiler_options": opts_name,
             "compile_s": compile_s,
-            "env_steps_per_s": N_ENVS * steps / far_s,
-            "physics_steps_per_s": N_ENVS * steps / far_s * 20,
-            "env_steps_per_s_near_wall": N_ENVS * steps / near_s,
+            "far": far,
+            "physics_steps_per_s_far": far["median"] * 20,
+            "near_wall": _rates(near_w, steps),
+            "near_wall_exact_0.5": _rates(ex_w, steps),
             "cpu_per_wall_far": far_cpu,
             "cpu_per_wall_near_wall": near_cpu,
+            "cpu_per_wall_near_wall_exact": ex_cpu,
             "obs_dtype": str(o.dtype),
         }
-    if rollout[1] > 0:
-        r = _rollout(p, devices, reset_fn, *rollout)
-        out["fast_compile"]["env_steps_per_s_rollout"] = r["env_steps_per_s"]
-        out["fast_compile"]["rollout"] = r
+        if rollout[1] > 0:
+            out[name]["rollout"] = _rollout(p, devices, reset_fn, *rollout, opts)
+            out[name]["rollout_exact_0.5"] = _rollout(p_exact, devices, reset_fn, *rollout, opts)
     out["load_avg_end"] = os.getloadavg()[0]
     out["load_avg_end_1_5_15"] = list(os.getloadavg())
     return out
@@ -358,7 +382,7 @@ def _code_state() -> dict:
 
 def _throughput_section(argv: list[str]) -> None:
     """Every dtype on 1 and 2 CPU devices, each in its own process, one after the other."""
-    extra = ["--default-pipeline"] if "--default-pipeline" in argv else []
+    extra = ["--compare-pipelines"] if "--compare-pipelines" in argv else []
     for name in ("--warmup", "--rollout-steps"):
         if name in argv:
             extra += [name, str(_opt(argv, name, 0))]
@@ -371,9 +395,7 @@ def _throughput_section(argv: list[str]) -> None:
     layout = argv[argv.index("--layout") + 1] if "--layout" in argv else "array"
     extra += ["--layout", layout]
     section = "throughput" if layout == "array" else f"throughput_{layout}"
-    res = json.loads(OUT.read_text()) if OUT.exists() else {}
-    data = dict(res.get(section, {}))
-    data["target_env_steps_per_s"] = TARGET
+    data: dict = {"target_env_steps_per_s": TARGET}  # a fresh section: no stale entries
     data["code"] = _code_state()
     for n in devices:
         for d in dtypes:
@@ -381,14 +403,20 @@ def _throughput_section(argv: list[str]) -> None:
             data[key] = _child(["throughput", d, str(n), *extra])
             r = data[key]
             if "error" not in r:
-                fc = r["fast_compile"]
-                print(
-                    f"{key}: far {fc['env_steps_per_s']:.0f}, near_wall "
-                    f"{fc['env_steps_per_s_near_wall']:.0f}, rollout "
-                    f"{fc.get('env_steps_per_s_rollout', float('nan')):.0f} env-steps/s "
-                    f"(load {r['load_avg_start']:.2f} -> {r['load_avg_end']:.2f})",
-                    flush=True,
-                )
+                for name in ("library", "other"):
+                    if name not in r:
+                        continue
+                    c = r[name]
+                    roll = {k: c[k]["env_steps_per_s"]["median"] for k in c if "rollout" in k}
+                    print(
+                        f"{key} [{c['compiler_options']}]: far {c['far']['median']:.0f}, "
+                        f"near_wall {c['near_wall']['median']:.0f}, near_wall_exact_0.5 "
+                        f"{c['near_wall_exact_0.5']['median']:.0f}, "
+                        + ", ".join(f"{k} {v:.0f}" for k, v in roll.items())
+                        + f" env-steps/s (load {r['load_avg_start']:.2f} -> "
+                        f"{r['load_avg_end']:.2f})",
+                        flush=True,
+                    )
             else:
                 print(key, r["error"], flush=True)
             _merge(section, data)
@@ -406,7 +434,7 @@ def main() -> None:
                 arg,
                 n_devices=int(argv[3]),
                 rollout=(_opt(argv, "--warmup", 200), _opt(argv, "--rollout-steps", 100)),
-                default_pipeline="--default-pipeline" in argv,
+                compare_pipelines="--compare-pipelines" in argv,
                 layout=argv[argv.index("--layout") + 1] if "--layout" in argv else "array",
             )
             print(json.dumps(res))

@@ -1,7 +1,8 @@
 """The per-sample clearance under ``vmap``: the compacted exact step (morphquad.sim.collision).
 
-A batch refines only its near envs, gathered in one pass of ``ceil(B / COMPACT_DIVISOR)`` slots
-or, when more are near, in passes of ``ceil(B / CHUNK_DIVISOR)``. The reference of every value is the same function without
+A batch refines only the part-piece pairs whose bound is under the threshold, each kind of part
+(discs, arms, body) gathered in passes of ``ceil(B k REFINED_PIECES / PAIR_DIVISOR)`` slots
+(one or several passes, by how many pairs are wanted). The reference of every value is the same function without
 ``vmap``: a Python loop over the envs calling the jitted single-env clearance, whose
 ``lax.cond`` runs the exact step exactly for the envs with a bound under ``EXACT_WITHIN``. The
 same inputs through the same function must give the same float64 bits, so the comparisons are
@@ -10,7 +11,6 @@ exact.
 
 from __future__ import annotations
 
-import math
 import warnings
 
 import jax
@@ -21,8 +21,6 @@ import pytest
 import morphquad as mq
 from morphquad.airframe import footprint, load_airframe
 from morphquad.sim.collision import (
-    CHUNK_DIVISOR,
-    COMPACT_DIVISOR,
     EXACT_WITHIN,
     clearance_bounds,
     sample_clearance,
@@ -33,8 +31,9 @@ from morphquad.world import Wall, World, pieces, vehicle_parts
 pytestmark = pytest.mark.slow
 
 B = 16  # envs in the batch: passes of 2 slots (few near) or 4
-SLOTS = math.ceil(B / COMPACT_DIVISOR)  # up to this many near envs: one pass of SLOTS
-CHUNK = math.ceil(B / CHUNK_DIVISOR)  # more: passes of CHUNK
+SLOTS = 2  # near-env counts of the parametrised cases (the pair passes hold
+CHUNK = 4  # ceil(B k REFINED_PIECES / PAIR_DIVISOR) = 8 pairs of a kind: 1 to 16 near envs
+# take from one to several passes)
 THETA_X = jnp.deg2rad(jnp.full(4, 45.0))
 
 

@@ -8,6 +8,7 @@ importing this package also registers ``morphquad/MorphGap-v0`` and
 
 from __future__ import annotations
 
+from .autoreset import reset_done
 from .core import (
     REWARD_TERMS,
     Episode,
@@ -20,7 +21,14 @@ from .core import (
     step,
     true_observation,
 )
-from .parallel import BatchedEnv, batched, shard_batched, shard_vmap, use_cpu_devices
+from .parallel import (
+    BatchedEnv,
+    batched,
+    compiler_options_for,
+    shard_batched,
+    shard_vmap,
+    use_cpu_devices,
+)
 from .params import ActionMode, MorphGapParams, RewardWeights
 
 __all__ = [
@@ -33,10 +41,12 @@ __all__ = [
     "RewardWeights",
     "arm_action",
     "batched",
+    "compiler_options_for",
     "episode_model",
     "observation",
     "rates_control",
     "reset",
+    "reset_done",
     "shard_batched",
     "shard_vmap",
     "step",

@@ -21,9 +21,8 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from ..errors import ConfigError
-from ..scalarize import FAST_COMPILE_OPTIONS
 from .core import REWARD_TERMS, MorphGapState, reset, step
-from .parallel import BatchedEnv, batched, check_batch, resolve_devices
+from .parallel import BatchedEnv, batched, check_batch, compiler_options_for, resolve_devices
 from .params import MorphGapParams
 
 __all__ = [
@@ -45,12 +44,14 @@ _BATCHED: dict[Any, BatchedEnv] = {}
 def compiled_functions(params: MorphGapParams) -> tuple[Any, Any, Any, Any]:
     """``(reset, step, vmapped reset, vmapped step)`` jitted for ``params`` (cached per task).
 
-    Compiled with :data:`morphquad.scalarize.FAST_COMPILE_OPTIONS` (XLA's older fusion code
-    generator at -O1: about half the compile time of the default pipeline for this model).
+    Compiled with :func:`~morphquad.envs.parallel.compiler_options_for` the task: the array
+    layout with :data:`morphquad.scalarize.FAST_COMPILE_OPTIONS` (XLA's older fusion code
+    generator at -O1: about half the compile time of the default pipeline for this model), the
+    scalar layout with :data:`~morphquad.scalarize.COMPILER_OPTIONS`.
     """
     key = (jax.tree_util.tree_structure(params), jax.config.read("jax_enable_x64"))
     if key not in _COMPILED:
-        opts = FAST_COMPILE_OPTIONS
+        opts = compiler_options_for(params)
 
         def r(k: jax.Array) -> tuple[jax.Array, MorphGapState]:
             return reset(k, params)

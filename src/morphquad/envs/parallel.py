@@ -13,7 +13,9 @@ device's share of the envs on its own core. Each env is computed exactly as unde
   (:class:`BatchedEnv`); :class:`morphquad.envs.gym.MorphGapVectorEnv` uses it.
 
 With one device both fall back to ``jax.jit(jax.vmap(...))``. Both compile with
-:data:`morphquad.scalarize.FAST_COMPILE_OPTIONS`.
+:data:`morphquad.scalarize.FAST_COMPILE_OPTIONS` unless told otherwise; :func:`batched` with
+:func:`compiler_options_for` the task (the scalar layout runs about 1.2x faster with
+:data:`~morphquad.scalarize.COMPILER_OPTIONS`, in the same compile time).
 """
 
 from __future__ import annotations
@@ -27,7 +29,7 @@ from jax import Array
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from ..errors import ConfigError
-from ..scalarize import FAST_COMPILE_OPTIONS
+from ..scalarize import COMPILER_OPTIONS, FAST_COMPILE_OPTIONS
 from .core import MorphGapState, reset, step
 from .params import MorphGapParams
 
@@ -36,6 +38,7 @@ __all__ = [
     "BatchedEnv",
     "batched",
     "check_batch",
+    "compiler_options_for",
     "resolve_devices",
     "shard_batched",
     "shard_vmap",
@@ -215,10 +218,23 @@ class BatchedEnv(NamedTuple):
     devices: tuple[Any, ...]
 
 
+def compiler_options_for(params: MorphGapParams) -> dict[str, Any]:
+    """XLA options for the task's batched functions: by :attr:`MorphGapParams.layout`.
+
+    ``"array"``: :data:`~morphquad.scalarize.FAST_COMPILE_OPTIONS` (about half the compile
+    time of XLA's defaults, the same run time). ``"scalar"``:
+    :data:`~morphquad.scalarize.COMPILER_OPTIONS` (XLA's default pipeline keeping the
+    layout's barriers): measured 1.2x the env-steps/s of the fast options at the same compile
+    time (docs/morphgap.md, "Throughput").
+    """
+    return dict(COMPILER_OPTIONS if params.layout == "scalar" else FAST_COMPILE_OPTIONS)
+
+
 def batched(params: MorphGapParams, devices: Sequence[Any] | None = None) -> BatchedEnv:
     """The task's ``reset`` and ``step``, vmapped, jitted and split over ``devices``.
 
-    ``params`` is closed over (replicated on every device). The batch size must be a multiple
+    ``params`` is closed over (replicated on every device), compiled with
+    :func:`compiler_options_for` it. The batch size must be a multiple
     of the device count (:func:`check_batch`). Every env's numbers are those of plain
     ``jax.jit(jax.vmap(...))`` (tests/test_env_parallel.py).
 
@@ -237,4 +253,5 @@ def batched(params: MorphGapParams, devices: Sequence[Any] | None = None) -> Bat
     def s(k: Array, st: MorphGapState, a: Array) -> StepOutput:
         return step(k, st, a, params)
 
-    return BatchedEnv(shard_vmap(r, devs), shard_vmap(s, devs), devs)
+    opts = compiler_options_for(params)
+    return BatchedEnv(shard_vmap(r, devs, opts), shard_vmap(s, devs, opts), devs)

@@ -62,9 +62,8 @@ from ..world import (
 )
 
 __all__ = [
-    "CHUNK_DIVISOR",
-    "COMPACT_DIVISOR",
     "EXACT_WITHIN",
+    "PAIR_DIVISOR",
     "REFINED_PIECES",
     "SampleClearance",
     "clearance_bounds",
@@ -76,12 +75,10 @@ EXACT_WITHIN = 0.5
 """Distance (m) below which the clearance is computed exactly (above it: the lower bound)."""
 REFINED_PIECES = 2
 """Nearest pieces (by bound) of each part whose exact distance is computed."""
-COMPACT_DIVISOR = 8
-"""Under ``vmap`` over ``B`` envs, up to ``ceil(B / COMPACT_DIVISOR)`` near envs are refined in
-one pass of that many gathered slots."""
-CHUNK_DIVISOR = 4
-"""More near envs are refined in passes of ``ceil(B / CHUNK_DIVISOR)`` gathered slots (measured:
-passes of B / 4 cost less than one pass over the whole batch, even with every env near)."""
+PAIR_DIVISOR = 16
+"""Under ``vmap`` over ``B`` envs, the wanted part-piece pairs of each kind of part (``B k
+REFINED_PIECES`` candidates) are refined in passes of ``ceil(candidates / PAIR_DIVISOR)``
+gathered slots."""
 SEGMENT_ITERATIONS = 24
 """Golden-section iterations along an arm: within ``L 0.618^24 = 9.6e-6 L`` of the minimum
 (2 um on a 0.2 m arm)."""
@@ -180,31 +177,70 @@ def clearance_bounds(parts: Parts, center: Array, rot: Array, half: Array) -> Ar
     return jnp.concatenate([d_disc, d_arm, d_body], 0)
 
 
-def _refine(parts: Parts, center: Array, rot: Array, half: Array, bound: Array) -> Array:
-    """``bound`` with each part's :data:`REFINED_PIECES` nearest pieces made exact (m)."""
+def _nearest(bound: Array, n_pieces: int) -> tuple[Array, Array]:
+    """Each part's :data:`REFINED_PIECES` nearest pieces by bound: indices and bounds.
+
+    Both of shape (..., 2 k + 1, n_ref); the nearest first, ties to the lower index. Found by
+    repeated ``argmin`` over the pieces (a handful): ``lax.top_k`` costs about a tenth of a
+    whole batched env step on the CPU.
+    """
+    n_ref = min(REFINED_PIECES, n_pieces)
+    b = _sg(bound)
+    pieces_ = jnp.arange(n_pieces)
+    picked = []
+    for _ in range(n_ref):
+        i = jnp.argmin(b, -1)
+        picked.append(i)
+        b = jnp.where(pieces_ == i[..., None], jnp.inf, b)
+    idx = jnp.stack(picked, -1)
+    return idx, jnp.take_along_axis(bound, idx, -1)
+
+
+def _disc_exact(center: Array, normal: Array, radius: Array, c: Array, r: Array, h: Array) -> Array:
+    d: Array = disc_box_distance(
+        center,
+        normal,
+        radius,
+        c,
+        r,
+        h,
+        rim_samples=RIM_SAMPLES,
+        rim_refined=RIM_REFINED,
+        rim_iterations=RIM_ITERATIONS,
+    )
+    return d
+
+
+def _arm_exact(start: Array, end: Array, radius: Array, c: Array, r: Array, h: Array) -> Array:
+    d: Array = capsule_box_distance(start, end, radius, c, r, h, iterations=SEGMENT_ITERATIONS)
+    return d
+
+
+def _refine(
+    parts: Parts, center: Array, rot: Array, half: Array, bound: Array, within: float
+) -> Array:
+    """``bound`` with each part's :data:`REFINED_PIECES` nearest pieces made exact.
+
+    Only the pairs whose bound is below ``within`` (m); every other pair keeps its bound.
+    """
     k = parts.disc_center.shape[0]
-    n_ref = min(REFINED_PIECES, center.shape[0])
-    _, idx = jax.lax.top_k(-_sg(bound), n_ref)  # (2 k + 1, n_ref)
+    idx, b_sel = _nearest(bound, center.shape[0])
     c, r, h = center[idx], rot[idx], half[idx]
-    d_disc = disc_box_distance(
+    d_disc = _disc_exact(
         parts.disc_center[:, None, :],
         parts.disc_normal[:, None, :],
         parts.disc_radius[:, None],
         c[:k],
         r[:k],
         h[:k],
-        rim_samples=RIM_SAMPLES,
-        rim_refined=RIM_REFINED,
-        rim_iterations=RIM_ITERATIONS,
     )
-    d_arm = capsule_box_distance(
+    d_arm = _arm_exact(
         parts.arm_start[:, None, :],
         parts.arm_end[:, None, :],
         _arm_radius(parts)[:, None],
         c[k : 2 * k],
         r[k : 2 * k],
         h[k : 2 * k],
-        iterations=SEGMENT_ITERATIONS,
     )
     d_body = box_box_distance(
         parts.body_center[None, :],
@@ -215,10 +251,11 @@ def _refine(parts: Parts, center: Array, rot: Array, half: Array, bound: Array) 
         h[-1],
     )
     exact = jnp.concatenate([d_disc, d_arm, d_body[None]], 0)
-    rows = jnp.arange(bound.shape[0])[:, None]
     # the exact value is never below the bound; the maximum keeps a lower bound if rounding
     # of the search ever put it a hair under
-    return bound.at[rows, idx].set(jnp.maximum(exact, bound[rows, idx]))
+    value = jnp.where(b_sel < within, jnp.maximum(exact, b_sel), b_sel)
+    rows = jnp.arange(bound.shape[0])[:, None]
+    return bound.at[rows, idx].set(value)
 
 
 _Args = tuple[Parts, Array, Array, Array, Array]
@@ -230,7 +267,12 @@ def _near(args: _Args, within: float) -> Array:
 
 def _cond_refine(args: _Args, within: float) -> Array:
     """The exact step where a bound is within ``within`` (m), skipped elsewhere."""
-    out: Array = jax.lax.cond(_near(args, within), lambda a: _refine(*a), lambda a: a[-1], args)
+    out: Array = jax.lax.cond(
+        _near(args, within),
+        lambda a: _refine(a[0], a[1], a[2], a[3], a[4], within),
+        lambda a: a[-1],
+        args,
+    )
     return out
 
 
@@ -239,58 +281,93 @@ def _slots(batch: int, divisor: int) -> int:
     return max(1, -(-batch // divisor))
 
 
-def _take(args: _Args, batched: list[bool], idx: Array) -> _Args:
-    """The batched leaves of ``args`` at rows ``idx`` (the unbatched ones as they are)."""
-    leaves, tree = jax.tree_util.tree_flatten(args)
-    out = [x[idx] if b else x for x, b in zip(leaves, batched, strict=True)]
-    rebuilt: _Args = jax.tree_util.tree_unflatten(tree, out)
-    return rebuilt
+# one kind of part under the pair compaction: (first row, rows, the exact distance of flat
+# pairs from the batched parts at env e and part j, and the piece's centre, axes, half sizes)
+_PairKind = tuple[int, int, Callable[[Parts, Array, Array, Array, Array, Array], Array]]
+
+
+def _pair_kinds(k: int) -> tuple[_PairKind, ...]:
+    def disc(pa: Parts, e: Array, j: Array, c: Array, r: Array, h: Array) -> Array:
+        return _disc_exact(
+            pa.disc_center[e, j], pa.disc_normal[e, j], pa.disc_radius[e, j], c, r, h
+        )
+
+    def arm(pa: Parts, e: Array, j: Array, c: Array, r: Array, h: Array) -> Array:
+        return _arm_exact(pa.arm_start[e, j], pa.arm_end[e, j], pa.arm_radius[e, j], c, r, h)
+
+    def body(pa: Parts, e: Array, j: Array, c: Array, r: Array, h: Array) -> Array:
+        d: Array = box_box_distance(pa.body_center[e], pa.body_rot[e], pa.body_half[e], c, r, h)
+        return d
+
+    return ((0, k, disc), (k, k, arm), (2 * k, 1, body))
+
+
+def _pair_pass(kind: _PairKind, args: _Args, idx: Array, want: Array, out: Array) -> Array:
+    """The exact distances of one kind's wanted pairs, scattered into ``out`` (B, 2 k + 1, P).
+
+    Every leaf of ``args`` has the batch axis first (the arm radius as (B, k)). ``idx`` and
+    ``want`` (B, 2 k + 1, n_ref): each part's nearest pieces and whether the pair is refined.
+    The wanted pairs are gathered into passes of ``ceil(pairs /`` :data:`PAIR_DIVISOR` ``)``
+    slots (a loop of ``ceil(count / slots)`` trips); the fill slots are dropped on scatter.
+    """
+    row0, n, fn = kind
+    parts, center, rot, half, bound = args
+    size, _, n_ref = idx.shape
+    m = want[:, row0 : row0 + n, :].reshape(-1)
+    total = m.shape[0]
+    slots = _slots(total, PAIR_DIVISOR)
+    count = jnp.sum(m.astype(jnp.int32))
+    (order,) = jnp.nonzero(m, size=total + slots, fill_value=total)
+
+    def one(i: Array, acc: Array) -> Array:
+        flat = jax.lax.dynamic_slice_in_dim(order, i * slots, slots)
+        f = jnp.minimum(flat, total - 1)
+        e, j, sl = f // (n * n_ref), (f // n_ref) % n, f % n_ref
+        row = row0 + j
+        piece = idx[e, row, sl]
+        d = fn(parts, e, j, center[e, piece], rot[e, piece], half[e, piece])
+        value = jnp.maximum(d, bound[e, row, piece])
+        e = jnp.where(flat < total, e, size)  # out of range: dropped
+        return acc.at[e, row, piece].set(value, mode="drop")
+
+    result: Array = jax.lax.fori_loop(0, (count + slots - 1) // slots, one, out)
+    return result
 
 
 def _compacted(axis_size: int, in_batched: Any, args: _Args, within: float) -> tuple[Array, bool]:
-    """Under ``vmap``: the exact step for the near envs only (compaction).
+    """Under ``vmap``: the exact step for the wanted pairs only (compaction).
 
     A plain ``lax.cond`` would become a select running the exact step for every env. Here
-    the envs with a bound under ``within`` are counted: none, the bounds are
-    returned; otherwise their inputs are gathered, in passes of ``ceil(B /``
-    :data:`COMPACT_DIVISOR` ``)`` slots when that many suffice and of ``ceil(B /``
-    :data:`CHUNK_DIVISOR` ``)`` otherwise (a loop of ``ceil(count / slots)`` trips), the exact
-    step runs on each pass and the results are scattered back. Every row is :func:`_refine`'s
-    value on that env's inputs if it is near and its bounds otherwise, as
-    :func:`_cond_refine` gives it.
+    each part's :data:`REFINED_PIECES` nearest pieces are found for every env, and the pairs
+    whose bound is under ``within`` are counted per kind of part (discs, arms, body): none,
+    the bounds are returned; otherwise the wanted pairs are gathered, computed and scattered
+    back (:func:`_pair_pass`). Every row is :func:`_refine`'s value on that env's inputs if
+    it is near and its bounds otherwise, as :func:`_cond_refine` gives it.
     """
     batched = [bool(b) for b in jax.tree_util.tree_leaves(in_batched)]
-    axes = jax.tree_util.tree_unflatten(
-        jax.tree_util.tree_structure(args), [0 if b else None for b in batched]
+    leaves, tree = jax.tree_util.tree_flatten(args)
+    full = [
+        x if b else jnp.broadcast_to(x, (axis_size, *jnp.shape(x)))
+        for x, b in zip(leaves, batched, strict=True)
+    ]
+    parts, center, rot, half, bound = jax.tree_util.tree_unflatten(tree, full)
+    k = parts.disc_center.shape[1]
+    r = jnp.asarray(parts.arm_radius)
+    parts = eqx.tree_at(
+        lambda q: q.arm_radius,
+        parts,
+        jnp.broadcast_to(r.reshape(r.shape + (1,) * (2 - r.ndim)), (axis_size, k)),
     )
-    near = jax.vmap(lambda a: _near(a, within), in_axes=(axes,))(args)
-    bound = args[-1]
-    if not batched[-1]:
-        bound = jnp.broadcast_to(bound, (axis_size, *bound.shape))
-    exact = jax.vmap(lambda x: _refine(*x), in_axes=(axes,))
-    count = jnp.sum(near.astype(jnp.int32))
-    few, chunk = _slots(axis_size, COMPACT_DIVISOR), _slots(axis_size, CHUNK_DIVISOR)
+    idx, b_sel = jax.vmap(lambda b: _nearest(b, center.shape[1]))(bound)
+    want = b_sel < within
+    a = (parts, center, rot, half, bound)
 
-    def passes(slots: int) -> Callable[[_Args], Array]:
-        def run(a: _Args) -> Array:
-            # near rows first, in order, then row axis_size (out of range: dropped on scatter)
-            (order,) = jnp.nonzero(near, size=axis_size + slots, fill_value=axis_size)
-
-            def one(i: Array, out: Array) -> Array:
-                idx = jax.lax.dynamic_slice_in_dim(order, i * slots, slots)
-                sub = exact(_take(a, batched, jnp.minimum(idx, axis_size - 1)))
-                return out.at[idx].set(sub, mode="drop")
-
-            out: Array = jax.lax.fori_loop(0, (count + slots - 1) // slots, one, bound)
-            return out
-
-        return run
-
-    def refine(a: _Args) -> Array:
-        out: Array = jax.lax.cond(count <= few, passes(few), passes(chunk), a)
+    def refine(out: Array) -> Array:
+        for kind in _pair_kinds(k):
+            out = _pair_pass(kind, a, idx, want, out)
         return out
 
-    out: Array = jax.lax.cond(jnp.any(near), refine, lambda a: bound, args)
+    out: Array = jax.lax.cond(jnp.any(want), refine, lambda o: o, bound)
     return out, True
 
 
@@ -321,7 +398,9 @@ def _gate(within: float) -> Callable[[_Args], Array]:
     @gated.defjvp
     def gated_jvp(primals: tuple[_Args], tangents: tuple[_Args]) -> tuple[Array, Array]:
         out = gated(*primals)
-        _, tan_exact = jax.jvp(lambda a: _refine(*a), primals, tangents)
+        _, tan_exact = jax.jvp(
+            lambda a: _refine(a[0], a[1], a[2], a[3], a[4], within), primals, tangents
+        )
         tan = jnp.where(_near(primals[0], within), tan_exact, tangents[0][-1])
         return out, tan
 
