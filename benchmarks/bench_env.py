@@ -1,7 +1,7 @@
 """MorphGap benchmarks (not tests): throughput, the scripted baseline, Monte-Carlo compile time.
 
 Run: ``python benchmarks/bench_env.py [throughput] [baseline] [rigid] [mc-compile]
-[--episodes N] [--compare-pipelines] [--devices 1,2] [--layout array|scalar] [float32]
+[--episodes N] [--compare-pipelines] [--devices 1,2] [--section NAME] [--layout array|scalar] [float32]
 [float64]`` (no section: throughput, baseline and mc-compile). Each section runs in a fresh
 process (cold compile; float32 or float64 and the CPU device count chosen before any array is
 built) and merges its figures into ``benchmarks/results_env.json`` with the load average seen
@@ -21,7 +21,8 @@ bounds of what a quiet machine gives.
   exact step for every env), ``rollout`` (the scripted baseline with autoreset by
   ``morphquad.envs.reset_done``, 200 warm-up then 3 timed runs of 100 agent steps: the mix a
   training run sees) and ``rollout_exact_0.5`` (the same at the 0.5 m threshold). Each rate is
-  the median of three timed runs (``best`` and ``runs`` beside it).
+  the median of three timed runs (``best`` and ``runs`` beside it). ``--section NAME`` writes
+  the figures under another name (a repeat beside the full section).
 - baseline: the scripted baseline (planner shape + GPI-ADRC cascade in position mode) on
   held-out episodes (keys from seed 2026, never used in training), success rate and its 95 %
   Wilson interval, outcome counts.
@@ -395,6 +396,8 @@ def _throughput_section(argv: list[str]) -> None:
     layout = argv[argv.index("--layout") + 1] if "--layout" in argv else "array"
     extra += ["--layout", layout]
     section = "throughput" if layout == "array" else f"throughput_{layout}"
+    if "--section" in argv:  # e.g. a repeat of some cases beside the full section
+        section = argv[argv.index("--section") + 1]
     data: dict = {"target_env_steps_per_s": TARGET}  # a fresh section: no stale entries
     data["code"] = _code_state()
     for n in devices:

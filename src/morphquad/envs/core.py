@@ -412,8 +412,9 @@ def step(
         ``(obs, state, reward, terminated, truncated, info)``; ``info`` holds ``success``,
         ``contact``, ``crash``, ``timeout`` (bool), ``status`` (the
         :class:`~morphquad.errors.ExitStatus` code), ``clearance`` (the step's least clearance
-        to the wall, m) and ``reward_terms`` (a dict of :data:`REWARD_TERMS`). A step after
-        the end keeps the state frozen.
+        to the wall, m: exact below ``params.exact_clearance_within``, a lower bound above)
+        and ``reward_terms`` (a dict of :data:`REWARD_TERMS`). A step after the end keeps
+        the state frozen.
     """
     action = jnp.asarray(action, state.goal_distance.dtype)
     sim, clearance = _physics(params, state, action, key)
