@@ -14,8 +14,8 @@ sample. The simulator therefore computes, per sample (:func:`sample_clearance`):
 2. where any bound is below :data:`EXACT_WITHIN` (m; ``exact_within`` of
    :func:`sample_clearance`), the **exact** distance
    (:func:`morphquad.world.disc_box_distance`, :func:`~morphquad.world.capsule_box_distance`,
-   :func:`~morphquad.world.box_box_distance`) of each part to its :data:`REFINED_PIECES`
-   nearest pieces by bound;
+   :func:`~morphquad.world.box_box_distance`) of each part to those of its
+   :data:`REFINED_PIECES` nearest pieces by bound whose bound is below the threshold;
 3. the ground (closed forms, exact) for every part.
 
 The logged minimum is therefore exact whenever the vehicle is within :data:`EXACT_WITHIN`
@@ -24,12 +24,11 @@ of an obstacle and the closest pair is among the refined ones, and a lower bound
 ``>= 0`` finds the same contacts (a negative exact distance has a negative bound, so it is
 refined): a smaller one only makes the logged value a bound over more of the flight, and
 costs less (MorphGap uses 0, ``MorphGapParams.exact_clearance_within``). In a single run the
-exact step is skipped (``lax.cond``) on the samples where every bound exceeds
-:data:`EXACT_WITHIN`. Under ``vmap`` (a batch of ``B``) it runs on the near envs only: none
-near, skipped; otherwise those envs are gathered in passes of ``ceil(B /``
-:data:`COMPACT_DIVISOR` ``)`` slots (when one pass suffices) or of ``ceil(B /``
-:data:`CHUNK_DIVISOR` ``)`` and only they are refined. Each env gets the very value a single
-run would (the same function on the same inputs).
+exact step is skipped (``lax.cond``) on the samples where every bound exceeds the threshold.
+Under ``vmap`` (a batch of ``B``) only the wanted pairs are computed: for each kind of part
+(discs, arms, body) they are gathered in passes of ``ceil(B k REFINED_PIECES /``
+:data:`PAIR_DIVISOR` ``)`` slots, computed and scattered back; none wanted, nothing runs. Each
+env gets the very value a single run would (the same functions on the same inputs).
 
 Everything is jit-, vmap- and grad-able with respect to the vehicle's and the walls' parameters.
 """
