@@ -208,16 +208,12 @@ def throughput(
     # every env 0.4 m before the wall's plane: every bound within 0.5 m, none negative
     pos = st.sim.plant.pos_w.at[:, 0].set(st.episode.opening[:, 0] - 0.4)
     near = eqx.tree_at(lambda s: s.sim.plant.pos_w, st, pos)
-    names = {
-        id(FAST_COMPILE_OPTIONS): "FAST_COMPILE_OPTIONS",
-        id(COMPILER_OPTIONS): "COMPILER_OPTIONS",
-    }
+    named = [("COMPILER_OPTIONS", COMPILER_OPTIONS), ("FAST_COMPILE_OPTIONS", FAST_COMPILE_OPTIONS)]
     library = compiler_options_for(p)
-    lib_name = "COMPILER_OPTIONS" if library == COMPILER_OPTIONS else "FAST_COMPILE_OPTIONS"
-    pipelines = [("library", library, lib_name)]
+    named.sort(key=lambda n: n[1] != library)  # the library's choice first, then the other
+    pipelines = [("library", named[0][1], named[0][0])]
     if compare_pipelines:
-        other = FAST_COMPILE_OPTIONS if lib_name == "COMPILER_OPTIONS" else COMPILER_OPTIONS
-        pipelines.append(("other", other, names[id(other)]))
+        pipelines.append(("other", named[1][1], named[1][0]))
     for name, opts, opts_name in pipelines:
         g = shard_vmap(lambda k, s, a: step(k, s, a, p), devices, compiler_options=opts)
         g_exact = shard_vmap(lambda k, s, a: step(k, s, a, p_exact), devices, compiler_options=opts)

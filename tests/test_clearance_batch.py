@@ -11,6 +11,7 @@ exact.
 
 from __future__ import annotations
 
+import math
 import warnings
 
 import jax
@@ -22,6 +23,8 @@ import morphquad as mq
 from morphquad.airframe import footprint, load_airframe
 from morphquad.sim.collision import (
     EXACT_WITHIN,
+    PAIR_DIVISOR,
+    REFINED_PIECES,
     clearance_bounds,
     sample_clearance,
 )
@@ -30,10 +33,9 @@ from morphquad.world import Wall, World, pieces, vehicle_parts
 # every test compiles the clearance's exact step, some under vmap and grad (10-30 s each)
 pytestmark = pytest.mark.slow
 
-B = 16  # envs in the batch: passes of 2 slots (few near) or 4
-SLOTS = 2  # near-env counts of the parametrised cases (the pair passes hold
-CHUNK = 4  # ceil(B k REFINED_PIECES / PAIR_DIVISOR) = 8 pairs of a kind: 1 to 16 near envs
-# take from one to several passes)
+B = 16  # envs in the batch
+# one pass of a kind of part holds ceil(B k REFINED_PIECES / PAIR_DIVISOR) wanted pairs
+DISC_SLOTS = math.ceil(B * 4 * REFINED_PIECES / PAIR_DIVISOR)
 THETA_X = jnp.deg2rad(jnp.full(4, 45.0))
 
 
@@ -70,6 +72,18 @@ def _count_near(fp, wall, pos, q) -> int:
     return int(jnp.sum(jax.vmap(least_bound)(wall, pos, q) < EXACT_WITHIN))
 
 
+def _wanted_disc_pairs(fp, wall, pos, q) -> int:
+    """Disc-piece pairs the batch refines: each disc's REFINED_PIECES smallest bounds (a NumPy
+    sort, independent of the module's selection) that are under EXACT_WITHIN."""
+
+    def disc_bounds(w, p, qq):
+        pc = pieces(_world(w))
+        return clearance_bounds(vehicle_parts(fp, p, qq), pc.center, pc.rot, pc.half)[:4]
+
+    b = np.sort(np.asarray(jax.vmap(disc_bounds)(wall, pos, q)), -1)[..., :REFINED_PIECES]
+    return int(np.sum(b < EXACT_WITHIN))
+
+
 def _single(fp):
     def one(w, p, qq):
         c = sample_clearance(_world(w), vehicle_parts(fp, p, qq))
@@ -84,13 +98,14 @@ def fns(fp):
     return jax.jit(one), jax.jit(jax.vmap(one)), jax.jit(jax.vmap(one, in_axes=(None, 0, 0)))
 
 
-@pytest.mark.parametrize("n_near", [0, 1, SLOTS, SLOTS + 1, CHUNK + 1, B - 1, B])
+@pytest.mark.parametrize("n_near", [0, 1, 2, 3, 5, B - 1, B])
 def test_vmapped_clearance_equals_the_per_env_loop_bit_for_bit(fp, fns, n_near):
     single, batched, _ = fns
     wall, pos, q = _poses(n_near)
-    # the poses put exactly n_near envs within EXACT_WITHIN: 0 skips the exact step, 1 and
-    # SLOTS take one pass of SLOTS, SLOTS + 1 one pass of CHUNK, CHUNK + 1 two, B - 1 and B
-    # four (the last one part-filled, then full)
+    if n_near == B:  # the disc pairs need several passes of DISC_SLOTS
+        assert _wanted_disc_pairs(fp, wall, pos, q) > 2 * DISC_SLOTS
+    # the poses put exactly n_near envs within EXACT_WITHIN: 0 skips the exact step, a few
+    # near envs fill part of one pass per kind of part, all of them several passes
     assert _count_near(fp, wall, pos, q) == n_near
     got = batched(wall, pos, q)
     for j in range(B):

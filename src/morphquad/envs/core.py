@@ -19,6 +19,7 @@ The episode's gust is the wind at each sample (through the rotor drag, as
 
 from __future__ import annotations
 
+import functools
 from typing import Any, cast
 
 import equinox as eqx
@@ -34,12 +35,10 @@ from ..disturbances import Gust
 from ..errors import ExitStatus
 from ..frames import euler_from_quat, euler_rate_matrix, quat_to_rotmat
 from ..morphing import Hold
-from ..plant import PlantState
 from ..scalarize import scan_scalarized
-from ..sim.collision import SampleClearance, state_clearance
 from ..sim.model import SimModel
 from ..sim.run import SampleCarry, initial_carry, sample_step
-from ..sim.stages import DEFAULT_STAGES, Command, ControlState, Stages
+from ..sim.stages import DEFAULT_STAGES, Command, ControlState, Stages, clearance
 from ..types import Measurement
 from .params import X_SHAPE, MorphGapParams
 
@@ -315,22 +314,10 @@ def rates_control(
     )
 
 
-def _clearance_stage(params: MorphGapParams) -> Any:
-    """The clearance stage with the task's threshold of the exact step (``exact_clearance_within``)."""
-    within = params.exact_clearance_within
-
-    def clearance(model: SimModel, state: PlantState, cog: Array) -> SampleClearance:
-        if model.world is None:  # the template always has its wall (params._template)
-            raise ValueError("MorphGap: the model has no world")
-        return state_clearance(
-            model.world, model.airframe, state.pos_w, state.quat_wb, state.arm_angle, cog, within
-        )
-
-    return clearance
-
-
 def _stages(params: MorphGapParams, action: Array) -> Stages:
-    base = DEFAULT_STAGES._replace(clearance=_clearance_stage(params))
+    # the clearance stage at the task's threshold of the exact step
+    stage = functools.partial(clearance, exact_within=params.exact_clearance_within)
+    base = DEFAULT_STAGES._replace(clearance=stage)
     if params.action_mode == "position":
         return base
     a = jnp.clip(action[:4], -1.0, 1.0)

@@ -43,7 +43,7 @@ from ..errors import ExitStatus
 from ..frames import euler_from_quat, euler_rate_matrix, quat_to_rotmat
 from ..plant import PlantInput, PlantState, dynamics, geometry
 from ..types import Measurement, Reference
-from .collision import SampleClearance, state_clearance
+from .collision import EXACT_WITHIN, SampleClearance, state_clearance
 from .model import SimModel
 
 __all__ = [
@@ -275,19 +275,22 @@ def status(model: SimModel, state: PlantState, singular: Array) -> Array:
     return jnp.where(~finite, ExitStatus.NAN.code, jnp.where(out, ExitStatus.DIVERGED.code, ok))
 
 
-def clearance(model: SimModel, state: PlantState, cog: Array) -> SampleClearance:
+def clearance(
+    model: SimModel, state: PlantState, cog: Array, exact_within: float = EXACT_WITHIN
+) -> SampleClearance:
     """The clearance of ``state``'s vehicle to ``model.world`` (not None).
 
     The footprint (propeller discs, arm capsules, body box) at the state's arm angles and
     attitude, its body origin at the CoG ``pos_w`` minus the rotated CoG offset ``cog`` (m,
     FRD body frame, (3,): :attr:`Truth.cog`); the minimum (m) is exact within
     :data:`~morphquad.sim.collision.EXACT_WITHIN` of an obstacle and a lower bound beyond
-    (:mod:`morphquad.sim.collision`).
+    (:mod:`morphquad.sim.collision`); ``exact_within`` (m) is that threshold
+    (``functools.partial`` it for a stage with another one, as MorphGap does).
     """
     if model.world is None:
         raise ValueError("clearance: the model has no world (SimModel.world is None)")
     return state_clearance(
-        model.world, model.airframe, state.pos_w, state.quat_wb, state.arm_angle, cog
+        model.world, model.airframe, state.pos_w, state.quat_wb, state.arm_angle, cog, exact_within
     )
 
 
